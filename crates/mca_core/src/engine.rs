@@ -1,0 +1,1 @@
+//! The 1 kHz real-time tick thread with lock-free hand-over of inputs and commands.

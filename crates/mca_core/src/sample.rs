@@ -1,0 +1,1 @@
+//! Vehicle input samples, platform commands and per-tick diagnostics.

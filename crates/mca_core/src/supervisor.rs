@@ -1,0 +1,1 @@
+//! The supervisor state machine: idle, engaging, running, parking, fault.

@@ -1,0 +1,1 @@
+//! Loading and validation of `.mcat` region tables (see docs/table-format.md).

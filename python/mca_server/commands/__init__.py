@@ -1,0 +1,1 @@
+"""Subcommands of ``mca``; see ``mca_server.cli``."""
