@@ -95,8 +95,14 @@ class AxisTable:
     def mpqp(self) -> dict[str, F64]:
         """The parametric QP ``min ½zᵀHz + (Fθ+f)ᵀz s.t. Az ≤ b + Sθ`` over the box."""
         return {
-            "H": self.H, "F": self.F, "f": self.f, "A": self.A, "b": self.b, "S": self.S,
-            "theta_min": self.theta_min, "theta_max": self.theta_max,
+            "H": self.H,
+            "F": self.F,
+            "f": self.f,
+            "A": self.A,
+            "b": self.b,
+            "S": self.S,
+            "theta_min": self.theta_min,
+            "theta_max": self.theta_max,
         }
 
     def region_facets(self, region: int) -> F64:
@@ -127,7 +133,7 @@ class AxisTable:
         leaf = self.leaf_of(theta)
         n = self.n_theta
         best, best_violation = -1, np.inf
-        for r in self.leaf_regions[self.leaf_offsets[leaf]:self.leaf_offsets[leaf + 1]]:
+        for r in self.leaf_regions[self.leaf_offsets[leaf] : self.leaf_offsets[leaf + 1]]:
             rows = self.region_facets(int(r))
             violation = float(np.max(rows[:, :n] @ theta - rows[:, n])) if len(rows) else 0.0
             if violation <= INSIDE_TOL:

@@ -16,7 +16,16 @@ from mca_server.errors import McaError
 
 #: Subcommands in the order ``mca --help`` lists them.
 COMMANDS = (
-    "build", "cue", "serve", "sim", "demo", "replay", "log", "evaluate", "report", "tune",
+    "build",
+    "cue",
+    "serve",
+    "sim",
+    "demo",
+    "replay",
+    "log",
+    "evaluate",
+    "report",
+    "tune",
 )
 
 

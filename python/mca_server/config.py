@@ -64,14 +64,17 @@ _MPC = {
 _CUEING_COMMON = {
     "model": Key("2dof", unit="", doc="2dof | 1dof | washout | off", choices=MODELS),
     "braking_time_s": Key(1.5, 0.05, 10.0, "s", "braking time T of eq. (12), linear DOF"),
-    "reference_limit": Key(6.0, 0.01, 100.0, "m/s^2 (yaw: deg/s)", "parameter box of the reference"),
+    "reference_limit": Key(
+        6.0, 0.01, 100.0, "m/s^2 (yaw: deg/s)", "parameter box of the reference"
+    ),
     "braking_decel": Key(0.5, 0.01, 100.0, "m/s^2 (yaw: deg/s^2)", "u_thd of table 2 / eq. (14)"),
     "velocity_time_constant_s": Key(0.3, 0.01, 10.0, "s", "T_v of the velocity-limit law"),
 }
 _CUEING_TILT = {
     "tilt_braking_time_s": Key(1.0, 0.05, 10.0, "s", "braking time of the tilt condition"),
-    "tilt_braking_decel": Key(5.0, 0.01, 3600.0, "deg/s^2", "u_thd of the tilt braking law",
-                              degrees=True),
+    "tilt_braking_decel": Key(
+        5.0, 0.01, 3600.0, "deg/s^2", "u_thd of the tilt braking law", degrees=True
+    ),
     "tilt_rate_time_constant_s": Key(0.2, 0.01, 10.0, "s", "T_v of the tilt-rate limit law"),
 }
 _WEIGHTS = {
@@ -118,10 +121,14 @@ _SERVICE = {
 _AXIS_DEFAULTS: dict[str, dict[str, Any]] = {
     "surge": {"model": "2dof"},
     "sway": {"model": "2dof"},
-    "heave": {"model": "1dof", "reference_limit": 4.0, "braking_time_s": 0.5,
-              "braking_decel": 0.5},
-    "yaw": {"model": "1dof", "reference_limit": 30.0, "braking_time_s": 1.0,
-            "braking_decel": 5.0, "velocity_time_constant_s": 0.3},
+    "heave": {"model": "1dof", "reference_limit": 4.0, "braking_time_s": 0.5, "braking_decel": 0.5},
+    "yaw": {
+        "model": "1dof",
+        "reference_limit": 30.0,
+        "braking_time_s": 1.0,
+        "braking_decel": 5.0,
+        "velocity_time_constant_s": 0.3,
+    },
 }
 _AXIS_WEIGHT_DEFAULTS: dict[str, dict[str, Any]] = {
     "heave": {"position": 0.5, "velocity": 0.2},
@@ -255,7 +262,8 @@ class Config:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain JSON-compatible data (SI, radians)."""
-        return _asdict(self)
+        data: dict[str, Any] = _asdict(self)
+        return data
 
     @property
     def hash(self) -> str:
@@ -272,9 +280,7 @@ class Config:
 def _asdict(obj: Any) -> Any:
     if hasattr(obj, "__dataclass_fields__"):
         return {
-            k: _asdict(getattr(obj, k))
-            for k, f in obj.__dataclass_fields__.items()
-            if f.compare
+            k: _asdict(getattr(obj, k)) for k, f in obj.__dataclass_fields__.items() if f.compare
         }
     if isinstance(obj, Mapping):
         return {k: _asdict(v) for k, v in obj.items()}
@@ -284,29 +290,36 @@ def _asdict(obj: Any) -> Any:
 def _check_keys(section: Mapping[str, Any], allowed: set[str], where: str) -> None:
     for k in section:
         if k not in allowed:
-            raise ConfigError(
-                f"unknown key '{where}.{k}' (allowed: {', '.join(sorted(allowed))})"
-            )
+            raise ConfigError(f"unknown key '{where}.{k}' (allowed: {', '.join(sorted(allowed))})")
 
 
-def _value(section: Mapping[str, Any], name: str, key: Key, where: str,
-           default: Any = None) -> Any:
+def _allowed(key: Key) -> str:
+    """The allowed values of a key, for error messages: ``a number in [lo, hi] unit``."""
+    if key.choices:
+        return f"one of {', '.join(key.choices)}"
+    if isinstance(key.default, str):
+        return "a string"
+    kind = "an integer" if key.integer else "a number"
+    return f"{kind} in [{key.lo}, {key.hi}] {key.unit}".rstrip()
+
+
+def _value(section: Mapping[str, Any], name: str, key: Key, where: str, default: Any = None) -> Any:
     full = f"{where}.{name}"
     raw = section.get(name, key.default if default is None else default)
     if raw is None:
-        raise ConfigError(f"missing key '{full}' ({key.doc}, {key.unit})")
+        raise ConfigError(f"missing key '{full}' ({key.doc}; allowed: {_allowed(key)})")
     if key.choices or isinstance(key.default, str):
         if not isinstance(raw, str):
-            raise ConfigError(f"'{full}' must be a string, got {raw!r}")
+            raise ConfigError(f"'{full}' = {raw!r} must be {_allowed(key)}")
         if key.choices and raw not in key.choices:
-            raise ConfigError(f"'{full}' = {raw!r} is not one of {', '.join(key.choices)}")
+            raise ConfigError(f"'{full}' = {raw!r} is not {_allowed(key)}")
         return raw
     if isinstance(raw, bool) or not isinstance(raw, int | float):
-        raise ConfigError(f"'{full}' must be a number, got {raw!r}")
+        raise ConfigError(f"'{full}' = {raw!r} must be {_allowed(key)}")
     if key.integer and not isinstance(raw, int):
-        raise ConfigError(f"'{full}' must be an integer, got {raw!r}")
+        raise ConfigError(f"'{full}' = {raw!r} must be {_allowed(key)}")
     if not math.isfinite(raw):
-        raise ConfigError(f"'{full}' = {raw!r} is not finite")
+        raise ConfigError(f"'{full}' = {raw!r} is not finite; allowed: {_allowed(key)}")
     if (key.lo is not None and raw < key.lo) or (key.hi is not None and raw > key.hi):
         raise ConfigError(
             f"'{full}' = {raw!r} is out of range [{key.lo}, {key.hi}] {key.unit}".rstrip()
@@ -359,8 +372,9 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
 
     cue_sec = _section(data, "cueing", "cueing")
     _check_keys(cue_sec, set(CUEING_AXES), "cueing")
-    cueing = {axis: _axis_cueing(axis, _section(cue_sec, axis, f"cueing.{axis}"))
-              for axis in CUEING_AXES}
+    cueing = {
+        axis: _axis_cueing(axis, _section(cue_sec, axis, f"cueing.{axis}")) for axis in CUEING_AXES
+    }
 
     wo_sec = _section(data, "washout", "washout")
     _check_keys(wo_sec, set(CUEING_AXES), "washout")
@@ -370,29 +384,44 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
         sec = _section(wo_sec, axis, where)
         _check_keys(sec, set(_WASHOUT), where)
         d = _WASHOUT_AXIS_DEFAULTS.get(axis, {})
-        washout[axis] = Washout(**{k: _value(sec, k, key, where, d.get(k))
-                                   for k, key in _WASHOUT.items()})
+        washout[axis] = Washout(
+            **{k: _value(sec, k, key, where, d.get(k)) for k, key in _WASHOUT.items()}
+        )
 
     sec = _section(data, "supervisor", "supervisor")
     _check_keys(sec, set(_SUPERVISOR), "supervisor")
-    supervisor = Supervisor(**{k: _value(sec, k, key, "supervisor")
-                               for k, key in _SUPERVISOR.items()})
+    supervisor = Supervisor(
+        **{k: _value(sec, k, key, "supervisor") for k, key in _SUPERVISOR.items()}
+    )
     sec = _section(data, "engine", "engine")
     _check_keys(sec, set(_ENGINE), "engine")
     engine = Engine(**{k: _value(sec, k, key, "engine") for k, key in _ENGINE.items()})
     sec = _section(data, "service", "service")
     _check_keys(sec, set(_SERVICE), "service")
     service = Service(**{k: _value(sec, k, key, "service") for k, key in _SERVICE.items()})
-    if not service.prefix or not service.rig or any(
-        c in s for s in (service.prefix, service.rig) for c in "*$?# "
+    if (
+        not service.prefix
+        or not service.rig
+        or any(c in s for s in (service.prefix, service.rig) for c in "*$?# ")
     ):
         raise ConfigError(
             f"'service.prefix' = {service.prefix!r} / 'service.rig' = {service.rig!r} must be "
             "non-empty key-expression chunks without wildcards or spaces"
         )
 
-    return Config(translation, rotation, mpc, braking_law, cueing, washout, supervisor,
-                  engine, service, source=source, base_dir=base_dir)
+    return Config(
+        translation,
+        rotation,
+        mpc,
+        braking_law,
+        cueing,
+        washout,
+        supervisor,
+        engine,
+        service,
+        source=source,
+        base_dir=base_dir,
+    )
 
 
 def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
@@ -410,8 +439,9 @@ def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
     w_sec = _section(sec, "weights", f"{where}.weights")
     _check_keys(w_sec, set(_WEIGHTS), f"{where}.weights")
     wd = _AXIS_WEIGHT_DEFAULTS.get(axis, {})
-    weights = Weights(**{k: _value(w_sec, k, key, f"{where}.weights", wd.get(k))
-                         for k, key in _WEIGHTS.items()})
+    weights = Weights(
+        **{k: _value(w_sec, k, key, f"{where}.weights", wd.get(k)) for k, key in _WEIGHTS.items()}
+    )
     return AxisCueing(
         name=axis,
         model=v["model"],

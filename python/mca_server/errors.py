@@ -25,3 +25,11 @@ class ProtocolError(McaError, ValueError):
 
 class LogError(McaError, ValueError):
     """An MCAP log is unreadable or lacks a channel that the audit needs."""
+
+
+class InputError(McaError, ValueError):
+    """Input data or an argument is malformed (array shape, CSV column, non-finite value)."""
+
+
+class StateError(McaError, ValueError):
+    """A request is invalid in the current state (e.g. engage while in fault)."""

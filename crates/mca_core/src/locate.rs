@@ -1,1 +1,274 @@
 //! Point location in the stored binary search tree and evaluation of the affine law (allocation-free).
+//!
+//! The algorithm of docs/table-format.md, "Point location and the fallback", identical to the
+//! Python reference `mca_server.axis_table.AxisTable.locate` / `law_at`:
+//!
+//! 1. the caller clamps θ into the box ([`AxisTable::clamp_to_box`]);
+//! 2. descend from node 0: go left iff `h·θ ≤ c`, until a leaf;
+//! 3. test the leaf's candidate regions in stored order; the first whose every facet has
+//!    `a·θ − c ≤ 1e-9` is the answer (`inside = true`);
+//! 4. otherwise the candidate with the smallest worst violation `max_j (a_j·θ − c_j)` (the
+//!    first such in stored order) is used (`inside = false`).
+//!
+//! Every dot product is the plain left-to-right sum `((a0·θ0 + a1·θ1) + a2·θ2) + …` with one
+//! rounding per operation (Rust never fuses into FMA unless asked), so results are
+//! deterministic across machines. All functions here run on the hot path of the 1 kHz tick:
+//! they allocate nothing and only index arrays whose ranges `table.rs` verified at load time.
+
+use crate::table::AxisTable;
+
+/// Tolerance of the region membership test `a·θ − c ≤ INSIDE_TOL` (same in Python).
+pub const INSIDE_TOL: f64 = 1e-9;
+
+/// Result of a point location.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Location {
+    /// Region index (always valid: a fallback region when θ is outside every candidate).
+    pub region: u32,
+    /// `false` when θ lies in none of the candidates and the fallback region was used.
+    pub inside: bool,
+    /// Hyperplane tests done (tree nodes + facets evaluated): the exact, noise-free work.
+    pub tests: u32,
+}
+
+/// A parameter vector with its dot product against a stored row `[a_0 … a_{n-1}, c]`.
+/// Implemented for fixed sizes (fully unrolled, one bounds check) and for any size; both
+/// sum in the same order, so they give bit-identical results.
+trait Theta {
+    /// `a·θ` for a row whose first `n_theta` entries are `a`, summed left to right.
+    fn dot(&self, row: &[f64]) -> f64;
+}
+
+impl<const N: usize> Theta for [f64; N] {
+    #[inline(always)]
+    fn dot(&self, row: &[f64]) -> f64 {
+        let a = &row[..N];
+        let mut s = a[0] * self[0];
+        for i in 1..N {
+            s += a[i] * self[i];
+        }
+        s
+    }
+}
+
+/// Any-size θ (the dimensions without a specialised path).
+struct AnyTheta<'a>(&'a [f64]);
+
+impl Theta for AnyTheta<'_> {
+    #[inline(always)]
+    fn dot(&self, row: &[f64]) -> f64 {
+        let t = self.0;
+        let a = &row[..t.len()];
+        let mut s = a[0] * t[0];
+        for i in 1..t.len() {
+            s += a[i] * t[i];
+        }
+        s
+    }
+}
+
+/// Calls `$body` with `$t` bound to a `Theta` for `$theta`: the fixed-size fast paths for
+/// the model dimensions of the project (3 for 1-DOF, 5 for 2-DOF), any size otherwise.
+macro_rules! with_theta {
+    ($theta:expr, |$t:ident| $body:expr) => {{
+        let theta: &[f64] = $theta;
+        if let Ok($t) = <&[f64; 5]>::try_from(theta) {
+            $body
+        } else if let Ok($t) = <&[f64; 3]>::try_from(theta) {
+            $body
+        } else {
+            let $t = &AnyTheta(theta);
+            $body
+        }
+    }};
+}
+
+impl AxisTable {
+    /// Number of critical regions.
+    pub fn n_regions(&self) -> usize {
+        self.region_facet_offsets.len() - 1
+    }
+
+    /// Clamp θ into `[theta_min, theta_max]` in place (step 1). A NaN stays NaN (it is not
+    /// silently turned into a number). Allocation-free.
+    ///
+    /// # Panics
+    /// If `theta.len() != n_theta`.
+    pub fn clamp_to_box(&self, theta: &mut [f64]) {
+        assert_eq!(theta.len(), self.n_theta, "theta must have n_theta entries");
+        for ((t, &lo), &hi) in theta.iter_mut().zip(&self.theta_min).zip(&self.theta_max) {
+            // lo <= hi and both finite: checked at load, so `clamp` cannot panic.
+            *t = t.clamp(lo, hi);
+        }
+    }
+
+    /// Locate the region of θ with the tree (steps 2–4). Allocation-free.
+    ///
+    /// θ should be clamped into the box first. A non-finite θ gives region 0 with
+    /// `inside = false` and `tests = 0` (the caller rejects such inputs before they get here).
+    ///
+    /// # Panics
+    /// If `theta.len() != n_theta`.
+    pub fn locate(&self, theta: &[f64]) -> Location {
+        assert_eq!(theta.len(), self.n_theta, "theta must have n_theta entries");
+        if !theta.iter().all(|x| x.is_finite()) {
+            return NON_FINITE;
+        }
+        with_theta!(theta, |t| self.locate_with(t))
+    }
+
+    /// Locate θ and write the first move `u = F_i θ + g_i` of its region into `u_out`
+    /// (`n_u` entries). Allocation-free: the output buffer is the caller's.
+    ///
+    /// # Panics
+    /// If `theta.len() != n_theta` or `u_out.len() != n_u`.
+    pub fn evaluate_into(&self, theta: &[f64], u_out: &mut [f64]) -> Location {
+        assert_eq!(theta.len(), self.n_theta, "theta must have n_theta entries");
+        assert_eq!(u_out.len(), self.n_u, "u_out must have n_u entries");
+        if !theta.iter().all(|x| x.is_finite()) {
+            u_out.fill(f64::NAN);
+            return NON_FINITE;
+        }
+        with_theta!(theta, |t| {
+            let loc = self.locate_with(t);
+            self.law_with(t, loc.region as usize, u_out);
+            loc
+        })
+    }
+
+    /// Reference point location: a linear scan over all regions in index order (first region
+    /// containing θ; else the least worst violation over all regions). For tests and
+    /// benchmarks; allocation-free, `tests` counts facets evaluated.
+    ///
+    /// # Panics
+    /// If `theta.len() != n_theta`.
+    pub fn locate_sequential(&self, theta: &[f64]) -> Location {
+        assert_eq!(theta.len(), self.n_theta, "theta must have n_theta entries");
+        if !theta.iter().all(|x| x.is_finite()) {
+            return NON_FINITE;
+        }
+        with_theta!(theta, |t| {
+            let mut tests = 0;
+            let (region, inside) = self.scan(t, 0..self.n_regions() as u32, &mut tests);
+            Location {
+                region,
+                inside,
+                tests,
+            }
+        })
+    }
+
+    /// The law of `region` at θ into `u_out`, with the same summation as `evaluate_into`
+    /// (`(F_i θ) + g_i`, the product summed left to right). Allocation-free.
+    ///
+    /// # Panics
+    /// If `region >= n_regions()`, `theta.len() != n_theta` or `u_out.len() != n_u`.
+    pub fn law_into(&self, region: usize, theta: &[f64], u_out: &mut [f64]) {
+        assert_eq!(theta.len(), self.n_theta, "theta must have n_theta entries");
+        assert_eq!(u_out.len(), self.n_u, "u_out must have n_u entries");
+        assert!(region < self.n_regions(), "region out of range");
+        with_theta!(theta, |t| self.law_with(t, region, u_out))
+    }
+
+    #[inline(always)]
+    fn locate_with<T: Theta>(&self, t: &T) -> Location {
+        let n = self.n_theta;
+        let w = n + 1;
+        let mut tests = 0u32;
+        // Step 2: the tree. Children were checked to be in range and acyclic at load, so
+        // the loop ends at a leaf after at most `tree_depth` tests.
+        let leaf = if self.tree_children.is_empty() {
+            0
+        } else {
+            let mut k = 0usize;
+            loop {
+                let row = &self.tree_hyperplanes[k * w..k * w + w];
+                tests += 1;
+                let go_left = t.dot(row) <= row[n];
+                let child = self.tree_children[2 * k + usize::from(!go_left)];
+                if child < 0 {
+                    break (!child) as usize; // leaf code −j−1 → j
+                }
+                k = child as usize;
+            }
+        };
+        // Steps 3–4: the leaf's candidates in stored order.
+        let lo = self.leaf_offsets[leaf] as usize;
+        let hi = self.leaf_offsets[leaf + 1] as usize;
+        let candidates = self.leaf_regions[lo..hi].iter().copied();
+        let (region, inside) = self.scan(t, candidates, &mut tests);
+        Location {
+            region,
+            inside,
+            tests,
+        }
+    }
+
+    /// The first region of `regions` containing θ, else the first with the least worst
+    /// violation. One pass, each facet at most once: a candidate is abandoned as soon as its
+    /// running worst violation reaches the best fallback found so far (it can then neither
+    /// contain θ nor become the fallback, which needs a strictly smaller value), which gives
+    /// exactly the result of evaluating every facet. `regions` is never empty (checked at load).
+    #[inline(always)]
+    fn scan<T: Theta>(
+        &self,
+        t: &T,
+        regions: impl Iterator<Item = u32>,
+        tests: &mut u32,
+    ) -> (u32, bool) {
+        let n = self.n_theta;
+        let w = n + 1;
+        let mut best = u32::MAX;
+        let mut best_violation = f64::INFINITY;
+        let mut first = u32::MAX;
+        for r in regions {
+            if first == u32::MAX {
+                first = r;
+            }
+            let lo = self.region_facet_offsets[r as usize] as usize;
+            let hi = self.region_facet_offsets[r as usize + 1] as usize;
+            let mut worst = f64::NEG_INFINITY; // a region without facets contains everything
+            let mut abandoned = false;
+            for row in self.facets[lo * w..hi * w].chunks_exact(w) {
+                *tests += 1;
+                let violation = t.dot(row) - row[n];
+                if violation > worst {
+                    worst = violation;
+                    if worst >= best_violation {
+                        abandoned = true;
+                        break;
+                    }
+                }
+            }
+            if abandoned {
+                continue;
+            }
+            if worst <= INSIDE_TOL {
+                return (r, true);
+            }
+            if worst < best_violation {
+                best = r;
+                best_violation = worst;
+            }
+        }
+        // Only when every violation overflowed to +inf: keep the answer a valid region.
+        (if best == u32::MAX { first } else { best }, false)
+    }
+
+    #[inline(always)]
+    fn law_with<T: Theta>(&self, t: &T, region: usize, u_out: &mut [f64]) {
+        let n = self.n_theta;
+        let w = n + 1;
+        let law = &self.laws[region * self.n_u * w..(region + 1) * self.n_u * w];
+        for (u, row) in u_out.iter_mut().zip(law.chunks_exact(w)) {
+            *u = t.dot(row) + row[n];
+        }
+    }
+}
+
+/// The answer for a non-finite θ.
+const NON_FINITE: Location = Location {
+    region: 0,
+    inside: false,
+    tests: 0,
+};

@@ -1,1 +1,258 @@
-//! The supervisor state machine: idle, engaging, running, parking, fault.
+//! The safety state machine (DESIGN.md §4):
+//! `Idle → Engaging → Running → Parking → Idle`, and a latched `Fault`.
+//!
+//! | from | request / event | to |
+//! |---|---|---|
+//! | Idle | Engage | Engaging (ramp of the reference from neutral over `engage_time_s`) |
+//! | Engaging | ramp done | Running |
+//! | Engaging, Running | Park, or input stale > `stale_timeout_s` | Parking |
+//! | Parking | at neutral, or `park_time_s` elapsed | Idle |
+//! | any | EStop | Fault (fastest stop within limits) |
+//! | Fault | Reset | Idle |
+//!
+//! Park while Parking and EStop while Fault are accepted as no-ops (idempotent); every other
+//! request not in the table is `CoreError::InvalidRequest`. A new supervisor comes up Idle
+//! (or Running for unsupervised offline cueing). Time is counted in ticks.
+
+use crate::config::SupervisorParams;
+use crate::CoreError;
+
+/// Supervisor state (u8 on the wire and in logs).
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SupervisorState {
+    /// At rest, holding still; waits for Engage.
+    #[default]
+    Idle = 0,
+    /// Ramping the cue in from neutral.
+    Engaging = 1,
+    /// Cueing.
+    Running = 2,
+    /// Soft stop and return to neutral.
+    Parking = 3,
+    /// Latched after an e-stop; needs Reset.
+    Fault = 4,
+}
+
+/// An operator request.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ControlRequest {
+    /// Idle → Engaging.
+    Engage,
+    /// Engaging/Running → Parking.
+    Park,
+    /// Any → Fault.
+    EStop,
+    /// Fault → Idle.
+    Reset,
+}
+
+/// The state machine and its timers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Supervisor {
+    state: SupervisorState,
+    entered_tick: u64,
+    /// Tick of the last Engage: input counts as fresh from then on.
+    engaged_tick: u64,
+    engage_ticks: f64,
+    park_ticks: f64,
+    stale_ticks: f64,
+}
+
+impl Supervisor {
+    /// A supervisor ticking every `dt_s`; `Idle` if `supervised`, else `Running`.
+    pub fn new(p: &SupervisorParams, dt_s: f64, supervised: bool) -> Supervisor {
+        Supervisor {
+            state: if supervised {
+                SupervisorState::Idle
+            } else {
+                SupervisorState::Running
+            },
+            entered_tick: 0,
+            engaged_tick: 0,
+            engage_ticks: (p.engage_time_s / dt_s).max(1.0),
+            park_ticks: p.park_time_s / dt_s,
+            stale_ticks: p.stale_timeout_s / dt_s,
+        }
+    }
+
+    /// Current state.
+    pub fn state(&self) -> SupervisorState {
+        self.state
+    }
+
+    /// Tick at which the current state was entered.
+    pub fn entered_tick(&self) -> u64 {
+        self.entered_tick
+    }
+
+    fn enter(&mut self, s: SupervisorState, tick: u64) {
+        self.state = s;
+        self.entered_tick = tick;
+    }
+
+    /// Apply an operator request at `tick`.
+    pub fn request(&mut self, req: ControlRequest, tick: u64) -> Result<(), CoreError> {
+        use ControlRequest as R;
+        use SupervisorState as S;
+        match (req, self.state) {
+            (R::EStop, S::Fault) | (R::Park, S::Parking) => Ok(()),
+            (R::EStop, _) => {
+                self.enter(S::Fault, tick);
+                Ok(())
+            }
+            (R::Engage, S::Idle) => {
+                self.enter(S::Engaging, tick);
+                self.engaged_tick = tick;
+                Ok(())
+            }
+            (R::Park, S::Engaging | S::Running) => {
+                self.enter(S::Parking, tick);
+                Ok(())
+            }
+            (R::Reset, S::Fault) => {
+                self.enter(S::Idle, tick);
+                Ok(())
+            }
+            (r, s) => Err(CoreError::InvalidRequest(format!(
+                "{r:?} is not allowed in state {s:?}"
+            ))),
+        }
+    }
+
+    /// Timed transitions at the start of `tick`. `last_input_tick` = tick of the latest
+    /// accepted sample (None = none yet); `at_neutral` = every DOF at rest at neutral;
+    /// `check_stale` = false for offline cueing.
+    pub fn update(
+        &mut self,
+        tick: u64,
+        last_input_tick: Option<u64>,
+        at_neutral: bool,
+        check_stale: bool,
+    ) {
+        use SupervisorState as S;
+        let since = (tick - self.entered_tick) as f64;
+        match self.state {
+            S::Engaging | S::Running => {
+                // Input counts as fresh from the engage on (not from the Running entry, so
+                // that the ramp's end does not restart the stale timer).
+                let since_engage = self.engaged_tick;
+                let fresh = last_input_tick.map_or(since_engage, |t| t.max(since_engage));
+                if check_stale && (tick - fresh.min(tick)) as f64 > self.stale_ticks {
+                    self.enter(S::Parking, tick);
+                } else if self.state == S::Engaging && since >= self.engage_ticks {
+                    self.enter(S::Running, tick);
+                }
+            }
+            S::Parking if at_neutral || since >= self.park_ticks => self.enter(S::Idle, tick),
+            _ => {}
+        }
+    }
+
+    /// Engage ramp factor in [0, 1] (1 outside Engaging).
+    pub fn ramp(&self, tick: u64) -> f64 {
+        if self.state == SupervisorState::Engaging {
+            ((tick - self.entered_tick) as f64 / self.engage_ticks).clamp(0.0, 1.0)
+        } else {
+            1.0
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ControlRequest as R;
+    use SupervisorState as S;
+
+    fn params() -> SupervisorParams {
+        SupervisorParams {
+            stale_timeout_s: 0.03,
+            engage_time_s: 2.0,
+            park_time_s: 4.0,
+            max_specific_force_m_s2: 30.0,
+            max_angular_rate_rad_s: 10.0,
+        }
+    }
+
+    #[test]
+    fn full_cycle_with_timed_transitions() {
+        let mut s = Supervisor::new(&params(), 1e-3, true);
+        assert_eq!(s.state(), S::Idle);
+        s.request(R::Engage, 10).unwrap();
+        assert_eq!(s.state(), S::Engaging);
+        assert_eq!(s.ramp(1010), 0.5);
+        s.update(1009, Some(1000), false, true);
+        assert_eq!(s.state(), S::Engaging);
+        s.update(2010, Some(2000), false, true);
+        assert_eq!(s.state(), S::Running);
+        s.request(R::Park, 3000).unwrap();
+        assert_eq!(s.state(), S::Parking);
+        s.update(3001, Some(3000), false, true);
+        assert_eq!(s.state(), S::Parking);
+        s.update(3002, Some(3000), true, true);
+        assert_eq!(s.state(), S::Idle);
+    }
+
+    #[test]
+    fn parking_ends_after_park_time_even_off_neutral() {
+        let mut s = Supervisor::new(&params(), 1e-3, true);
+        s.request(R::Engage, 0).unwrap();
+        s.request(R::Park, 5).unwrap();
+        s.update(4004, None, false, false);
+        assert_eq!(s.state(), S::Parking);
+        s.update(4005, None, false, false);
+        assert_eq!(s.state(), S::Idle);
+    }
+
+    #[test]
+    fn stale_input_parks_while_running_and_engaging() {
+        let mut s = Supervisor::new(&params(), 1e-3, true);
+        s.request(R::Engage, 100).unwrap();
+        // No input at all: stale 30 ms after the engage.
+        s.update(130, None, false, true);
+        assert_eq!(s.state(), S::Engaging);
+        s.update(131, None, false, true);
+        assert_eq!(s.state(), S::Parking);
+        // The stale timer runs across the end of the ramp: last input at 1990, Running from
+        // 2000, stale at 2021 (not 2031).
+        let mut s = Supervisor::new(&params(), 1e-3, true);
+        s.request(R::Engage, 0).unwrap();
+        s.update(2000, Some(1990), false, true);
+        assert_eq!(s.state(), S::Running);
+        s.update(2020, Some(1990), false, true);
+        assert_eq!(s.state(), S::Running);
+        s.update(2021, Some(1990), false, true);
+        assert_eq!(s.state(), S::Parking);
+        // Offline cueing never goes stale.
+        let mut s = Supervisor::new(&params(), 1e-3, false);
+        assert_eq!(s.state(), S::Running);
+        s.update(1_000_000, None, false, false);
+        assert_eq!(s.state(), S::Running);
+    }
+
+    #[test]
+    fn estop_latches_until_reset_and_invalid_requests_are_errors() {
+        for start in [S::Idle, S::Engaging, S::Running, S::Parking] {
+            let mut s = Supervisor::new(&params(), 1e-3, true);
+            s.state = start;
+            s.request(R::EStop, 1).unwrap();
+            assert_eq!(s.state(), S::Fault);
+            s.update(100_000, Some(99_999), true, true);
+            assert_eq!(s.state(), S::Fault, "latched");
+            assert!(s.request(R::Engage, 2).is_err());
+            assert!(s.request(R::Park, 2).is_err());
+            s.request(R::EStop, 2).unwrap();
+            s.request(R::Reset, 3).unwrap();
+            assert_eq!(s.state(), S::Idle);
+        }
+        let mut s = Supervisor::new(&params(), 1e-3, true);
+        assert!(s.request(R::Reset, 0).is_err());
+        assert!(s.request(R::Park, 0).is_err());
+        s.request(R::Engage, 0).unwrap();
+        assert!(s.request(R::Engage, 0).is_err());
+        assert!(s.request(R::Reset, 0).is_err());
+        let msg = s.request(R::Reset, 0).unwrap_err().to_string();
+        assert!(msg.contains("Reset") && msg.contains("Engaging"), "{msg}");
+    }
+}

@@ -1,9 +1,33 @@
-//! Thin PyO3 bindings: type conversion only, the logic lives in `mca_core`.
+//! Thin PyO3 bindings of `mca_core`, built by maturin into `mca_server._core`.
+//! Type conversion only; the logic lives in the core. Errors are mapped in `errors.rs`.
 
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+
+mod cueing;
+mod engine;
+mod errors;
+mod names;
+mod rows;
+mod table;
+
+/// `CLOCK_MONOTONIC` in ns (the clock of `time.monotonic_ns()` on Linux).
+#[pyfunction]
+fn monotonic_ns() -> u64 {
+    mca_core::engine::monotonic_ns()
+}
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add(
+        "COMMAND_COLUMNS",
+        PyTuple::new(m.py(), mca_core::sample::COMMAND_COLUMNS)?,
+    )?;
+    m.add("TICK_COLUMNS", PyTuple::new(m.py(), rows::TICK_COLUMNS)?)?;
+    m.add_function(wrap_pyfunction!(monotonic_ns, m)?)?;
+    m.add_class::<table::PyTable>()?;
+    m.add_class::<cueing::PyCueing>()?;
+    m.add_class::<engine::PyEngine>()?;
     Ok(())
 }

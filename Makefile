@@ -1,0 +1,35 @@
+# The front door. `make help` lists the targets.
+PY ?= python3
+export PIP_DISABLE_PIP_VERSION_CHECK = 1
+
+.PHONY: help install demo test lint test-rust test-py bench
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
+
+install:  ## build the Rust core (release) and install mca with its test tools
+	$(PY) -m pip install --quiet -e ".[test]"
+
+demo: install  ## the main job: a simulated drive cued over Zenoh, logged to MCAP (out/demo)
+	mca demo --out out/demo
+
+lint:  ## rustfmt, clippy, ruff, mypy, stubtest
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets --locked -- -D warnings
+	$(PY) -m ruff check python tests tools
+	$(PY) -m ruff format --check python tests tools
+	$(PY) -m mypy
+	$(PY) -m mypy.stubtest mca_server._core
+
+test-rust:  ## the Rust core's tests (no Python needed)
+	cargo test -p mca_core --locked
+
+test-py:  ## the Python test suite (real Clarabel, real Zenoh, real MCAP)
+	$(PY) -m pytest -q
+
+test: install lint test-rust test-py  ## the whole test suite (what CI runs)
+
+bench:  ## benchmarks: criterion, build vs PPOPT, cueing throughput
+	cargo bench -p mca_core
+	$(PY) tools/bench_build.py
+	$(PY) tools/bench_core.py

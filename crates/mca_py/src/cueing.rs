@@ -1,0 +1,189 @@
+//! `_core.Cueing`: one single-threaded cueing instance (offline cueing, tests).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use mca_core::cueing::{cue_drive, Algorithm, Cueing};
+use mca_core::sample::{InputVerdict, PlatformCommand, TickInfo, VehicleSample};
+use mca_core::table::Table;
+use mca_core::CoreError;
+use numpy::ndarray::Array2;
+use numpy::{PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::errors::{input, to_py};
+use crate::{names, rows, table};
+
+/// Parse `[seq, t, ax, ay, az, p, q, r]` into a sample.
+pub fn sample_from(values: &[f64]) -> PyResult<VehicleSample> {
+    let [seq, t_s, ax, ay, az, p, q, r] = values else {
+        return Err(input(format!(
+            "a sample is [seq, t, ax, ay, az, p, q, r] (8 values), got {} values",
+            values.len()
+        )));
+    };
+    if !(seq.is_finite() && *seq >= 0.0 && seq.fract() == 0.0 && *seq <= 9.007_199_254_740_992e15) {
+        return Err(input(format!(
+            "sample seq must be a non-negative integer, got {seq}"
+        )));
+    }
+    Ok(VehicleSample {
+        seq: *seq as u64,
+        t_s: *t_s,
+        specific_force_m_s2: [*ax, *ay, *az],
+        angular_rate_rad_s: [*p, *q, *r],
+    })
+}
+
+/// Check a `(n, 7)` C-contiguous vehicle array and copy it into rows.
+pub fn vehicle_rows(vehicle: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 7]>> {
+    let shape = vehicle.shape();
+    if shape.len() != 2 || shape[1] != 7 || shape[0] == 0 {
+        return Err(input(format!(
+            "vehicle must have shape (n >= 1, 7) [t, ax, ay, az, p, q, r], got {shape:?}"
+        )));
+    }
+    let flat = vehicle
+        .as_slice()
+        .map_err(|_| input("vehicle must be a C-contiguous float64 array"))?;
+    Ok(flat
+        .chunks_exact(7)
+        .map(|c| {
+            let mut row = [0.0; 7];
+            row.copy_from_slice(c);
+            row
+        })
+        .collect())
+}
+
+/// One cueing instance: `step` one tick at a time or `run` a whole drive.
+#[pyclass(module = "mca_server._core", name = "Cueing")]
+pub struct PyCueing {
+    cueing: Cueing,
+    table: Arc<Table>,
+    algorithm: Algorithm,
+    tick_dt_s: f64,
+    command: PlatformCommand,
+    last_info: TickInfo,
+    last_verdict: Option<InputVerdict>,
+}
+
+#[pymethods]
+impl PyCueing {
+    #[new]
+    #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, supervised = false))]
+    fn new(
+        table_path: PathBuf,
+        algorithm: &str,
+        tick_rate_hz: f64,
+        supervised: bool,
+    ) -> PyResult<Self> {
+        let algorithm = names::algorithm(algorithm)?;
+        if !(tick_rate_hz.is_finite() && tick_rate_hz > 0.0) {
+            return Err(input(format!(
+                "tick_rate_hz must be a positive number, got {tick_rate_hz}"
+            )));
+        }
+        let table = Arc::new(table::load(&table_path)?);
+        let tick_dt_s = 1.0 / tick_rate_hz;
+        let cueing = Cueing::new(&table, algorithm, tick_dt_s, supervised).map_err(to_py)?;
+        Ok(PyCueing {
+            cueing,
+            table,
+            algorithm,
+            tick_dt_s,
+            command: PlatformCommand::default(),
+            last_info: TickInfo::default(),
+            last_verdict: None,
+        })
+    }
+
+    /// Hand over `sample` (or nothing) and run one tick; the 19-column command.
+    #[pyo3(signature = (sample = None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        sample: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.last_verdict = match sample {
+            Some(values) => Some(self.cueing.push_input(&sample_from(&values)?)),
+            None => None,
+        };
+        self.last_info = self.cueing.tick(&mut self.command);
+        Ok(PyArray1::from_slice(py, &self.command.row))
+    }
+
+    /// Cue a whole drive `(n, 7)` `[t, ax, ay, az, p, q, r]` at any rate → `(m, 19)` at the
+    /// tick rate. A fresh offline run (independent of `step`); GIL released.
+    fn run<'py>(
+        &self,
+        py: Python<'py>,
+        vehicle: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let rows_in = vehicle_rows(&vehicle)?;
+        let table = &*self.table;
+        let (algorithm, dt_s) = (self.algorithm, self.tick_dt_s);
+        let out = py
+            .detach(move || {
+                let mut out: Vec<[f64; 19]> = Vec::new(); // cue_drive reserves the exact size
+                cue_drive(table, algorithm, dt_s, &rows_in, &mut out).map(|_| out)
+            })
+            .map_err(|e| match e {
+                // cue_drive reports a malformed drive (t not increasing, too long) this way.
+                CoreError::InvalidRequest(msg) => input(msg),
+                other => to_py(other),
+            })?;
+        let m = out.len();
+        let flat = out.into_flattened();
+        let arr = Array2::from_shape_vec((m, 19), flat).map_err(|e| input(e.to_string()))?;
+        Ok(PyArray2::from_owned_array(py, arr))
+    }
+
+    /// A control request: "engage" | "park" | "estop" | "reset" (StateError if invalid now).
+    fn request(&mut self, req: &str) -> PyResult<()> {
+        self.cueing.request(names::request(req)?).map_err(to_py)
+    }
+
+    #[getter]
+    fn state(&self) -> &'static str {
+        names::state(self.cueing.state())
+    }
+
+    #[getter]
+    fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        rows::counters(py, &self.cueing.counters())
+    }
+
+    #[getter]
+    fn limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        rows::limits(py, self.cueing.limits())
+    }
+
+    /// Verdict on the sample of the last `step`: None (no sample), "accepted" or the reason.
+    #[getter]
+    fn last_verdict(&self) -> Option<&'static str> {
+        self.last_verdict.map(|v| match names::verdict(v) {
+            (_, Some(reason)) => reason,
+            (accepted, None) => accepted,
+        })
+    }
+
+    /// Diagnostics of the last `step` as a `TICK_COLUMNS` row (timing columns are 0).
+    #[getter]
+    fn last_tick<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let rec = mca_core::engine::TickRecord {
+            command: self.command,
+            info: self.last_info,
+            ..Default::default()
+        };
+        let mut row = [0.0; rows::TICK_COLUMNS.len()];
+        rows::tick_row(&rec, &mut row);
+        PyArray1::from_slice(py, &row)
+    }
+
+    #[getter]
+    fn tick_rate_hz(&self) -> f64 {
+        1.0 / self.tick_dt_s
+    }
+}

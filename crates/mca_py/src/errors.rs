@@ -1,0 +1,45 @@
+//! The one place where core errors become Python exceptions.
+//!
+//! The classes live in `mca_server.errors` (the single exception tree); they are imported
+//! here rather than defined in the extension so that `except mca_server.TableError` catches
+//! errors from Rust and from Python alike.
+
+use mca_core::CoreError;
+use pyo3::import_exception;
+use pyo3::PyErr;
+
+import_exception!(mca_server.errors, McaError);
+import_exception!(mca_server.errors, TableError);
+import_exception!(mca_server.errors, ConfigError);
+import_exception!(mca_server.errors, InputError);
+import_exception!(mca_server.errors, StateError);
+
+/// Map a core error onto the Python exception tree (message kept verbatim).
+pub fn to_py(err: CoreError) -> PyErr {
+    let msg = err.to_string();
+    with_message(err, msg)
+}
+
+/// As [`to_py`], naming the table file the error is about (I/O errors name it already).
+pub fn to_py_at(err: CoreError, path: &std::path::Path) -> PyErr {
+    let msg = match err {
+        CoreError::Io { .. } => err.to_string(),
+        _ => format!("{}: {err}", path.display()),
+    };
+    with_message(err, msg)
+}
+
+fn with_message(err: CoreError, msg: String) -> PyErr {
+    match err {
+        CoreError::Config(_) => ConfigError::new_err(msg),
+        CoreError::InvalidRequest(_) => StateError::new_err(msg),
+        CoreError::Engine(_) => McaError::new_err(msg),
+        // Everything else is about the table file: its bytes, metadata, arrays or path.
+        _ => TableError::new_err(msg),
+    }
+}
+
+/// A bad argument from Python (shape, name, value): `InputError`.
+pub fn input(msg: impl Into<String>) -> PyErr {
+    InputError::new_err(msg.into())
+}

@@ -1,0 +1,175 @@
+"""The Rust core (``crates/mca_core``) seen from Python; built by maturin from ``crates/mca_py``.
+
+Hand-written stubs, checked by ``python -m mypy.stubtest mca_server._core``. Errors are the
+classes of ``mca_server.errors``: ``TableError`` (bad table file or path), ``ConfigError``
+(bad metadata config or engine settings), ``InputError`` (bad argument, array shape, sample),
+``StateError`` (request invalid in the current state), ``McaError`` (OS failure).
+"""
+
+from collections.abc import Sequence
+from os import PathLike
+from typing import Any, Self, final
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "COMMAND_COLUMNS",
+    "TICK_COLUMNS",
+    "Cueing",
+    "Engine",
+    "Table",
+    "__version__",
+    "monotonic_ns",
+]
+
+__version__: str
+
+#: The 19 output columns (contract): t,x,y,z,roll,pitch,yaw,vx,vy,vz,ax,ay,az,
+#: roll_rate,pitch_rate,yaw_rate,fx,fy,fz.
+COMMAND_COLUMNS: tuple[str, ...]
+#: The per-tick diagnostics row: tick, t_s, deadline_ns, start_ns, end_ns, lateness_us,
+#: compute_us, state (0..4), input_seq, input_receive_ns, region_{surge,sway,heave,yaw},
+#: inside_mask (bit per axis), bound_{surge,sway,heave,yaw}, tilt_bound_{surge,sway}.
+TICK_COLUMNS: tuple[str, ...]
+
+def monotonic_ns() -> int:
+    """``CLOCK_MONOTONIC`` in ns, the clock of ``time.monotonic_ns()`` on Linux."""
+
+@final
+class Table:
+    """A ``.mcat`` table loaded and validated by the Rust reader (TableError otherwise)."""
+
+    def __new__(cls, path: str | PathLike[str]) -> Self: ...
+    @property
+    def axes(self) -> list[str]:
+        """Names of the axes, in file order."""
+    @property
+    def config_hash(self) -> str:
+        """SHA-256 (hex) of the config the table was built from."""
+    @property
+    def producer(self) -> str:
+        """Who wrote the file, e.g. ``mca 0.1.0``."""
+    @property
+    def path(self) -> str | PathLike[str]:
+        """The file it was loaded from."""
+    def n_regions(self, axis: str) -> int:
+        """Number of critical regions of ``axis``."""
+    def n_theta(self, axis: str) -> int:
+        """Dimension of the parameter vector θ of ``axis``."""
+    def n_u(self, axis: str) -> int:
+        """Dimension of the first move u of ``axis``."""
+    def max_tests(self, axis: str) -> int:
+        """Exact worst-case number of hyperplane tests of one query."""
+    def theta_box(self, axis: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(theta_min, theta_max) of the parameter box."""
+    def locate(
+        self, axis: str, theta: NDArray[np.float64], sequential: bool = False
+    ) -> tuple[int, bool, int]:
+        """(region, inside, hyperplane tests) of θ: tree descent, or a linear scan over
+        every region with ``sequential=True``. θ is not clamped into the box."""
+    def evaluate(self, axis: str, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """First move u*(θ) of the located region (the fallback region's law where θ is
+        outside every region: Rust semantics, never None). θ is not clamped."""
+    def evaluate_many(
+        self, axis: str, thetas: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_], NDArray[np.uint32]]:
+        """Evaluate each row of ``thetas`` (k, n_theta): (u (k, n_u), region (k,),
+        inside (k,), tests (k,)). GIL released."""
+
+@final
+class Cueing:
+    """One cueing instance for offline use and tests (single thread).
+
+    ``algorithm`` is ``"mpc"`` (the table's explicit MPC) or ``"washout"`` (classical
+    washout of the seed's Table 1). ``supervised=False`` starts running at neutral with no
+    engage ramp and no stale-input parking; ``True`` starts idle like the service.
+    """
+
+    def __new__(
+        cls,
+        table_path: str | PathLike[str],
+        algorithm: str = "mpc",
+        tick_rate_hz: float = 1000.0,
+        supervised: bool = False,
+    ) -> Self: ...
+    def step(self, sample: Sequence[float] | None = None) -> NDArray[np.float64]:
+        """Hand over ``sample`` = [seq, t, ax, ay, az, p, q, r] (or None: no new input) and
+        run one tick; returns the 19-column command. A rejected sample is counted, the
+        previous reference held (see ``last_verdict``)."""
+    def run(self, vehicle: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Cue a whole drive: (n, 7) C-contiguous float64 [t, ax, ay, az, p, q, r] at any
+        rate → (m, 19) at the tick rate (zero-order hold, t from the first row's to the
+        last's). A fresh offline run, independent of ``step``; GIL released; InputError if t
+        does not increase."""
+    def request(self, req: str) -> None:
+        """``"engage"`` | ``"park"`` | ``"estop"`` | ``"reset"``; StateError if invalid now."""
+    @property
+    def state(self) -> str:
+        """``"idle"`` | ``"engaging"`` | ``"running"`` | ``"parking"`` | ``"fault"``."""
+    @property
+    def counters(self) -> dict[str, int]:
+        """accepted, rejected_nonfinite, rejected_range, rejected_order, fallback_ticks, ticks."""
+    @property
+    def limits(self) -> dict[str, dict[str, float]]:
+        """Configured limits per platform axis: surge/sway/heave → position_m, velocity_m_s,
+        acceleration_m_s2; roll/pitch/yaw → angle_rad, rate_rad_s, acceleration_rad_s2."""
+    @property
+    def last_verdict(self) -> str | None:
+        """Verdict on the last ``step``'s sample: None (no sample), ``"accepted"``, or the
+        reason: ``"nonfinite"``, ``"out_of_range"``, ``"duplicate"``, ``"out_of_order"``."""
+    @property
+    def last_tick(self) -> NDArray[np.float64]:
+        """Diagnostics of the last ``step`` as a TICK_COLUMNS row (timing columns 0)."""
+    @property
+    def tick_rate_hz(self) -> float:
+        """Ticks per second."""
+
+@final
+class Engine:
+    """The real-time tick thread (Rust, GIL-free): absolute deadlines, sleep then spin the
+    last ``spin_us``, optional SCHED_FIFO (``realtime_priority`` 1..99; failure is reported
+    in ``status()``, not raised). Inputs, requests, records and events cross in bounded
+    lock-free queues of ``queue_capacity``; the tick never blocks or allocates."""
+
+    def __new__(
+        cls,
+        table_path: str | PathLike[str],
+        algorithm: str = "mpc",
+        tick_rate_hz: float = 1000.0,
+        spin_us: float = 100.0,
+        realtime_priority: int = 0,
+        queue_capacity: int = 65536,
+        supervised: bool = True,
+    ) -> Self: ...
+    def start(self) -> None:
+        """Start the tick thread (StateError if it already runs)."""
+    def stop(self) -> None:
+        """Stop the tick thread and join it; a no-op when stopped. Can be started again."""
+    def push_input(self, seq: int, t_sender_s: float, values: Sequence[float]) -> bool:
+        """Hand over one sample, values = [ax, ay, az, p, q, r]; stamped with the receive
+        time (monotonic ns) here; never blocks. Every sample is validated in order at the
+        next tick (verdict as an event). False = input queue full: dropped and counted."""
+    def request(self, req: str) -> None:
+        """Control request, applied at the next tick (verdict as an event); when stopped,
+        applied at once (StateError if invalid in the current state)."""
+    def wait(self, timeout_s: float) -> bool:
+        """Block, GIL released, until output is ready or ``timeout_s`` passes; True = ready.
+        Checks signals every 50 ms (KeyboardInterrupt propagates)."""
+    def drain(
+        self, max_records: int | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[dict[str, Any]]]:
+        """Take what was produced: commands (k, 19), ticks (k, len(TICK_COLUMNS)) and the
+        events: ``{"kind": "input", seq, t_sender_s, receive_ns, tick, verdict, reason}``,
+        ``{"kind": "request", tick, request, accepted}``, ``{"kind": "state", tick, from, to}``."""
+    def status(self) -> dict[str, Any]:
+        """running, state, ticks, late_ticks (> 1 period), missed_ticks (> 2 ms),
+        max_lateness_us, max_compute_us, resyncs, inputs_received, inputs_dropped,
+        requests_dropped, records_dropped, events_dropped, realtime ("not_requested" |
+        "applied" | "failed" | "pending"), realtime_errno, period_ns, counters (dict)."""
+    @property
+    def state(self) -> str:
+        """Supervisor state as of the last tick."""
+    @property
+    def running(self) -> bool:
+        """True while the tick thread runs."""

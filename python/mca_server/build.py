@@ -1,0 +1,123 @@
+"""Build the region table of a config (every MPC axis), write it atomically, cache it.
+
+``build_table`` runs the offline pipeline (``builder.build_axis``: formulation, mp-QP,
+tree, verification) for every cueing axis whose model is ``2dof`` or ``1dof``; axes cued
+by ``washout`` or ``off`` have no table entry. ``cached_table_path`` builds a config's table
+once and keeps it under ``$MCA_CACHE_DIR`` (default ``~/.cache/mca``) as
+``<config hash>.mcat``; an entry that does not load cleanly is rebuilt, never trusted.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from mca_server import table_io
+from mca_server.axis_table import AxisTable
+from mca_server.config import CUEING_AXES, Config
+from mca_server.errors import BuildError, TableError
+
+log = logging.getLogger(__name__)
+
+#: Cueing models that have an explicit-MPC table.
+TABLE_MODELS = ("2dof", "1dof")
+
+#: Called after each axis is built and verified: (axis table, build time in seconds).
+OnAxis = Callable[[AxisTable, float], None]
+
+
+def table_axes(cfg: Config) -> list[str]:
+    """The cueing axes of ``cfg`` that get a table, in file order."""
+    return [a for a in CUEING_AXES if cfg.cueing[a].model in TABLE_MODELS]
+
+
+def build_table(
+    cfg: Config,
+    *,
+    progress: bool = False,
+    verify_points: int = 10_000,
+    on_axis: OnAxis | None = None,
+) -> list[AxisTable]:
+    """Build and verify the explicit law of every MPC axis of ``cfg`` (raises BuildError)."""
+    from mca_server.builder import build_axis  # the heavy pipeline, imported on use
+
+    if not table_axes(cfg):
+        raise BuildError(
+            f"config '{cfg.source}' has no explicit-MPC axis (every cueing axis is washout or "
+            "off): there is no table to build"
+        )
+    tables = []
+    for axis in table_axes(cfg):
+        t0 = time.perf_counter()
+        table = build_axis(cfg, axis, progress=progress, verify_points=verify_points, seed=0)
+        if on_axis is not None:
+            on_axis(table, time.perf_counter() - t0)
+        tables.append(table)
+    return tables
+
+
+def build_to_file(
+    cfg: Config,
+    path: str | Path,
+    *,
+    progress: bool = False,
+    verify_points: int = 10_000,
+    on_axis: OnAxis | None = None,
+) -> list[AxisTable]:
+    """Build every axis and write the table file atomically (nothing is written on error)."""
+    tables = build_table(cfg, progress=progress, verify_points=verify_points, on_axis=on_axis)
+    write_atomic(path, table_io.write_bytes(tables, cfg))
+    return tables
+
+
+def write_atomic(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same directory and a rename."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def cache_dir() -> Path:
+    """``$MCA_CACHE_DIR`` or ``~/.cache/mca``."""
+    env = os.environ.get("MCA_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "mca"
+
+
+def cached_table_path(cfg: Config, *, progress: bool = False) -> Path:
+    """The path of ``cfg``'s table in the cache, building it first if needed."""
+    path = cache_dir() / f"{cfg.hash}.mcat"
+    if path.exists():
+        problem = _cache_problem(path, cfg)
+        if problem is None:
+            return path
+        log.warning("rebuilding cached table %s: %s", path, problem)
+    build_to_file(cfg, path, progress=progress)
+    return path
+
+
+def _cache_problem(path: Path, cfg: Config) -> str | None:
+    """Why a cached file cannot be used, or None if it can."""
+    try:
+        header, _, axes = table_io.read(path)
+    except TableError as exc:
+        return str(exc)
+    if header.config_hash != cfg.hash:
+        return f"config hash {header.config_hash} != {cfg.hash}"
+    if header.producer != table_io.producer_name():
+        return f"written by {header.producer}, this is {table_io.producer_name()}"
+    if [a.name for a in axes] != table_axes(cfg):
+        return f"axes {[a.name for a in axes]} != {table_axes(cfg)}"
+    return None

@@ -1,0 +1,57 @@
+"""``mca cue [--config C.toml] INPUT.csv -o OUTPUT.csv``: offline cueing of a recorded drive."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from mca_server.cue import (
+    ALGORITHMS,
+    COMMAND_COLUMNS,
+    TICK_RATE_HZ,
+    cue,
+    read_vehicle_csv,
+    write_command_csv,
+)
+
+HELP = "cue a vehicle drive CSV (t,ax,ay,az,p,q,r at any rate) into 1 kHz platform commands"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", metavar="INPUT.csv", help="vehicle drive: header t,ax,ay,az,p,q,r")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUTPUT.csv",
+        help=f"commands at 1 kHz: {','.join(COMMAND_COLUMNS)}",
+    )
+    parser.add_argument(
+        "--config", metavar="C.toml", help="config TOML (default: the packaged default config)"
+    )
+    parser.add_argument(
+        "--table",
+        metavar="T.mcat",
+        help="table built from the config (default: cached, built on first use)",
+    )
+    parser.add_argument(
+        "--algorithm",
+        choices=ALGORITHMS,
+        default="mpc",
+        help="explicit MPC (default) or the classical washout baseline",
+    )
+    parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+
+
+def run(args: argparse.Namespace) -> int:
+    vehicle = read_vehicle_csv(args.input)
+    t0 = time.perf_counter()
+    commands = cue(args.config, vehicle, algorithm=args.algorithm, table=args.table)
+    elapsed_s = time.perf_counter() - t0
+    write_command_csv(args.output, commands)
+    if not args.quiet:
+        print(
+            f"{args.input}: {vehicle.shape[0]} samples -> {commands.shape[0]} commands at "
+            f"{TICK_RATE_HZ:g} Hz ({args.algorithm}, {elapsed_s:.2f} s) -> {args.output}"
+        )
+    return 0

@@ -1,0 +1,20 @@
+"""``mca demo [--out DIR]``: a simulated drive cued over Zenoh, logged, audited, plotted."""
+
+from __future__ import annotations
+
+import argparse
+
+from mca_server.demo import print_summary, run_demo
+
+HELP = "one command: server + simulated double lane change over Zenoh, MCAP log, audit, plot"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="out/demo", help="output directory (out/demo)")
+
+
+def run(args: argparse.Namespace) -> int:
+    summary = run_demo(args.out)
+    print_summary(summary)
+    ok = summary["limit_violations"] == 0 and summary["commands_finite"]
+    return 0 if ok else 1

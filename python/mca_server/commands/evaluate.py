@@ -1,0 +1,50 @@
+"""``mca evaluate``: drives x algorithms x configs -> a metrics table (CSV / JSON)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from mca_server import config, evaluate, scenarios
+
+HELP = "objective cueing metrics of drives x algorithms x configs (CSV/JSON table)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("drives", nargs="*", metavar="DRIVE",
+                        help="built-in drive names, drive .csv or server .mcap files "
+                        f"(default: all built-in: {', '.join(scenarios.NAMES)})")  # fmt: skip
+    parser.add_argument(
+        "--config",
+        action="append",
+        metavar="C.toml",
+        help="config TOML; repeat for several (default: the packaged default)",
+    )
+    parser.add_argument("--algorithm", action="append", choices=evaluate.ALGORITHMS,
+                        help="repeat for several (default: "
+                        f"{', '.join(evaluate.DEFAULT_ALGORITHMS)})")  # fmt: skip
+    parser.add_argument("--csv", metavar="OUT.csv", help="write every metric as CSV")
+    parser.add_argument("--json", metavar="OUT.json", help="write every metric as JSON")
+    parser.add_argument(
+        "--jobs", type=int, default=0, help="worker processes (default: one per core)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    configs = [(p, config.load(p)) for p in args.config] if args.config else [
+        ("default", config.default())
+    ]  # fmt: skip
+    drives = [scenarios.load(d) for d in (args.drives or scenarios.NAMES)]
+    algorithms = args.algorithm or list(evaluate.DEFAULT_ALGORITHMS)
+    jobs = evaluate.make_jobs(configs, drives, algorithms)
+    t0 = time.perf_counter()
+    rows = evaluate.run_jobs(jobs, workers=args.jobs or None)
+    elapsed = time.perf_counter() - t0
+    print(evaluate.format_table(rows))
+    print(f"{len(jobs)} jobs on {args.jobs or evaluate.default_workers()} workers in "
+          f"{elapsed:.1f} s")  # fmt: skip
+    if args.csv:
+        evaluate.write_csv(args.csv, rows)
+    if args.json:
+        evaluate.write_json(args.json, rows)
+    return 0

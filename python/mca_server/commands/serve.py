@@ -1,0 +1,48 @@
+"""``mca serve --config C.toml``: run the cueing server on Zenoh until SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from mca_server import config as config_mod
+from mca_server.service import Server, ServerOptions, serve
+
+HELP = "run the real-time cueing server (Zenoh in/out, MCAP log)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", help="config TOML (default: the built-in default)")
+    parser.add_argument("--table", help="table .mcat (default: build/load the cached table)")
+    parser.add_argument(
+        "--log", help="MCAP log path (default: <service.log_dir>/mca-<rig>-<utc>.mcap)"
+    )
+    parser.add_argument("--listen", help="zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 "
+                        "(overrides the default; ignored with service.zenoh_config)")  # fmt: skip
+    parser.add_argument("--ready-file", help="write the config document here once serving")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mca_server.zenoh_config import listen_config
+
+    cfg = config_mod.resolve(args.config)
+    if args.table:
+        table = Path(args.table)
+    else:
+        from mca_server.build import cached_table_path
+
+        table = cached_table_path(cfg, progress=True)
+    zconf = listen_config(args.listen) if args.listen and not cfg.service.zenoh_config else None
+    options = ServerOptions(table_path=table, log_path=Path(args.log) if args.log else None,
+                            zenoh_config=zconf)  # fmt: skip
+
+    def ready(server: Server) -> None:
+        print(f"mca serve: rig '{cfg.service.rig}' on '{server.keys.base}/**', "
+              f"log {server.log_path}", flush=True)  # fmt: skip
+        if args.ready_file:
+            Path(args.ready_file).write_text(json.dumps(server.config_document()))
+
+    server = serve(cfg, options, ready=ready)
+    print(f"mca serve: stopped; {server._cmd_seq} commands published, log {server.log_path}")
+    return 0

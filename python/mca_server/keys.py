@@ -1,0 +1,67 @@
+"""Zenoh key expressions of one rig: everything lives under ``<prefix>/<rig>/``.
+
+| key                               | kind         | payload                                   |
+|-----------------------------------|--------------|-------------------------------------------|
+| ``<prefix>/<rig>/vehicle/motion``   | pub (in)     | CDR ``mca_msgs/msg/VehicleMotion``          |
+| ``<prefix>/<rig>/platform/command`` | pub (out)    | CDR ``mca_msgs/msg/PlatformCommand``        |
+| ``<prefix>/<rig>/status``           | pub (out)    | JSON object (state, counters, timing)     |
+| ``<prefix>/<rig>/control``          | queryable    | request ``engage|park|estop|reset`` → JSON |
+| ``<prefix>/<rig>/config``           | queryable    | JSON: resolved config, table hash |
+| ``<prefix>/<rig>/alive``            | liveliness   | token held while the server runs          |
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mca_server.errors import ConfigError
+
+_FORBIDDEN = set("*$?#/ ")
+
+
+@dataclass(frozen=True)
+class RigKeys:
+    """The key expressions of one rig."""
+
+    prefix: str
+    rig: str
+
+    def __post_init__(self) -> None:
+        for name, chunk in (("prefix", self.prefix), ("rig", self.rig)):
+            if not chunk or _FORBIDDEN & set(chunk):
+                raise ConfigError(
+                    f"'service.{name}' = {chunk!r} must be a non-empty key chunk without "
+                    "'/', wildcards or spaces"
+                )
+
+    @property
+    def base(self) -> str:
+        return f"{self.prefix}/{self.rig}"
+
+    @property
+    def vehicle_motion(self) -> str:
+        return f"{self.base}/vehicle/motion"
+
+    @property
+    def platform_command(self) -> str:
+        return f"{self.base}/platform/command"
+
+    @property
+    def status(self) -> str:
+        return f"{self.base}/status"
+
+    @property
+    def control(self) -> str:
+        return f"{self.base}/control"
+
+    @property
+    def config(self) -> str:
+        return f"{self.base}/config"
+
+    @property
+    def alive(self) -> str:
+        return f"{self.base}/alive"
+
+
+#: Control requests answered by the ``control`` queryable.
+CONTROL_REQUESTS = ("engage", "park", "estop", "reset")

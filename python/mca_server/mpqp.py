@@ -1,0 +1,581 @@
+"""Multi-parametric QP solver: graph-based active-set exploration with a coverage proof.
+
+Algorithm (details and the coverage argument in ``docs/formulation.md``):
+
+1. Work in a normalised problem: θ = c + D·t with t ∈ [-1, 1]^n, z = D_z·y with the inputs
+   scaled by their limits, constraint rows of unit norm. Tolerances are then scale-free.
+2. A *critical region* is an optimal active set 𝒜 with LICQ; its KKT system gives the affine
+   primal/dual solution y(t), λ(t) and the region {t : primal rows of the inactive set hold,
+   λ(t) ≥ 0, t in the box}. Redundant rows are removed by vertex enumeration (qhull, from
+   the Chebyshev centre found with a Clarabel LP), with Clarabel LPs as the fallback.
+3. Exploration: from every facet that is not a box facet, step a distance ε across its
+   centre. The combinatorial neighbour (𝒜 ∪ {j} across a primal facet, 𝒜 ∖ {i} across a
+   multiplier facet) is tried first; if it does not hold the point (degenerate facet, LICQ
+   failure, weakly active constraint), Clarabel solves the QP at that point and its optimal
+   active set (strongly active rows, repaired by adding weakly active ones) is taken.
+   A point where Clarabel reports infeasibility marks the facet as a feasible-set boundary.
+4. Coverage certificate: every facet step ends in a region or at an infeasible point, and a
+   dense seeded random sample of the box is located; every feasible point outside all
+   regions seeds a new exploration until none is left.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import HalfspaceIntersection, QhullError
+
+from mca_server.errors import BuildError
+from mca_server.problem import MpQp
+from mca_server.qp import LpCounter, QpSolver, chebyshev_ball, solve_lp
+
+F64 = NDArray[np.float64]
+
+STEP = 1e-6  # distance stepped across a facet (normalised t units)
+R_MIN = 1e-7  # Chebyshev radius below which a region is lower-dimensional (dropped)
+IN_TOL = 1e-9  # membership tolerance in normalised units
+VERT_TOL = 1e-8  # a vertex lies on a hyperplane if within this distance
+LICQ_COND = 1e11  # condition number of A_𝒜 H⁻¹ A_𝒜ᵀ above which LICQ is taken to fail
+
+
+@dataclass
+class Region:
+    """One critical region, in physical θ (rows of unit norm) and in normalised t."""
+
+    active: tuple[int, ...]
+    facets: F64  # [k, n+1] rows [a, c]: a·θ ≤ c (physical, minimal, box facets included)
+    law: F64  # [n_u, n+1]: u = F θ + g
+    vertices: F64 | None  # [v, n] physical, None if qhull failed (LP fallback used)
+    centre: F64  # Chebyshev centre (physical)
+    radius_t: float  # Chebyshev radius (normalised)
+    # normalised data used by the exploration
+    g_t: F64 = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+    w_t: F64 = field(repr=False, default_factory=lambda: np.zeros(0))
+    kinds: list[tuple[str, int]] = field(repr=False, default_factory=list)
+    centres_t: F64 = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+
+
+@dataclass
+class MpQpSolution:
+    regions: list[Region]
+    stats: dict[str, Any]
+
+
+class _Scaled:
+    """The normalised mp-QP (see module docstring, step 1)."""
+
+    def __init__(self, p: MpQp) -> None:
+        n = p.n_theta
+        self.n = n
+        self.c = 0.5 * (p.theta_max + p.theta_min)
+        self.d = 0.5 * (p.theta_max - p.theta_min)
+        if np.any(self.d <= 0):
+            raise BuildError("parameter box must have theta_max > theta_min")
+        n_rep = p.n_z // p.n_u
+        us = p.input_scale if p.input_scale.shape == (p.n_u,) else np.ones(p.n_u)
+        self.dz = np.tile(us, n_rep)
+        Dz = np.diag(self.dz)
+        Dt = np.diag(self.d)
+        self.H = Dz @ p.H @ Dz
+        self.F = Dz @ p.F @ Dt
+        self.f = Dz @ (p.f + p.F @ self.c)
+        A = p.A @ Dz
+        b = p.b + p.S @ self.c
+        S = p.S @ Dt
+        nrm = np.linalg.norm(A, axis=1)
+        self.theta_only = nrm < 1e-12
+        nrm = np.where(self.theta_only, np.maximum(np.linalg.norm(S, axis=1), 1e-300), nrm)
+        self.A, self.b, self.S = A / nrm[:, None], b / nrm, S / nrm[:, None]
+        self.Hinv = np.linalg.inv(self.H)
+        self.n_u = p.n_u
+        self.m = A.shape[0]
+        self.qp = QpSolver(self.H, self.A, tight=False)
+        box = np.vstack([np.eye(n), -np.eye(n)])
+        self.box_g = box
+        self.box_w = np.ones(2 * n)
+
+    def to_theta(self, t: F64) -> F64:
+        return self.c + self.d * t
+
+    def solve(self, t: F64) -> tuple[str, F64, F64, F64]:
+        r = self.qp.solve(self.F @ t + self.f, self.b + self.S @ t)
+        return r.status, r.x, r.multipliers, r.slack
+
+    def affine(self, active: tuple[int, ...]) -> tuple[F64, F64, F64, F64] | None:
+        """(Zt, z0, Lt, l0) with y = Zt t + z0, λ_𝒜 = Lt t + l0, or None if LICQ fails."""
+        idx = list(active)
+        if not idx:
+            Zt = -self.Hinv @ self.F
+            z0 = -self.Hinv @ self.f
+            return Zt, z0, np.zeros((0, self.n)), np.zeros(0)
+        if any(self.theta_only[i] for i in idx):
+            return None
+        Aa = self.A[idx]
+        HA = self.Hinv @ Aa.T
+        M = Aa @ HA
+        if len(idx) > self.H.shape[0] or np.linalg.cond(M) > LICQ_COND:
+            return None
+        Minv = np.linalg.inv(M)
+        Lt = -Minv @ (self.S[idx] + HA.T @ self.F)
+        l0 = -Minv @ (self.b[idx] + HA.T @ self.f)
+        Zt = -self.Hinv @ (self.F + Aa.T @ Lt)
+        z0 = -self.Hinv @ (self.f + Aa.T @ l0)
+        return Zt, z0, Lt, l0
+
+    def rows(
+        self, active: tuple[int, ...], aff: tuple[F64, F64, F64, F64]
+    ) -> tuple[F64, F64, list[tuple[str, int]]] | None:
+        """All candidate rows g·t ≤ w of the region (unit norm), or None if empty."""
+        Zt, z0, Lt, l0 = aff
+        act = set(active)
+        inact = [j for j in range(self.m) if j not in act]
+        gp = self.A[inact] @ Zt - self.S[inact]
+        wp = self.b[inact] - self.A[inact] @ z0
+        g = np.vstack([gp, -Lt, self.box_g])
+        w = np.concatenate([wp, l0, self.box_w])
+        kinds = (
+            [("p", j) for j in inact]
+            + [("d", i) for i in active]
+            + [("b", k) for k in range(2 * self.n)]
+        )
+        nrm = np.linalg.norm(g, axis=1)
+        const = nrm < 1e-10
+        if np.any(w[const] < -IN_TOL):
+            return None
+        keep = ~const
+        g = g[keep] / nrm[keep, None]
+        w = w[keep] / nrm[keep]
+        kinds = [k for k, kp in zip(kinds, keep, strict=True) if kp]
+        return g, w, kinds
+
+
+def _facets_by_vertices(g: F64, w: F64, centre: F64) -> tuple[NDArray[np.bool_], F64, F64] | None:
+    """Facet mask, facet centres and vertices via qhull, or None if qhull fails."""
+    n = g.shape[1]
+    try:
+        hs = HalfspaceIntersection(np.hstack([g, -w[:, None]]), centre)
+    except (QhullError, ValueError):
+        return None
+    verts = hs.intersections
+    if not np.all(np.isfinite(verts)):
+        return None
+    verts = np.unique(np.round(verts, 12), axis=0)
+    slack = verts @ g.T - w  # [v, m]
+    if np.max(slack) > 1e-7:
+        return None  # inconsistent vertex set
+    tight = slack > -VERT_TOL
+    counts = tight.sum(axis=0)
+    # qhull's non-redundant halfspaces (vertices of the dual hull), confirmed by having at
+    # least n vertices on the hyperplane
+    mask = np.zeros(g.shape[0], dtype=bool)
+    on_hull = {int(i) for facet in hs.dual_facets for i in facet}
+    mask[sorted(on_hull)] = True
+    mask &= counts >= n
+    tw = tight[:, mask].astype(np.float64)
+    centres = np.zeros_like(g)
+    centres[mask] = (tw.T @ verts) / counts[mask][:, None]
+    return mask, centres, verts
+
+
+def _facets_by_lp(g: F64, w: F64) -> tuple[NDArray[np.bool_], F64]:
+    """Facet mask and facet centres with Clarabel LPs (fallback)."""
+    m, n = g.shape
+    mask = np.zeros(m, dtype=bool)
+    centres = np.zeros_like(g)
+    for j in range(m):
+        w2 = w.copy()
+        w2[j] += 1.0
+        res = solve_lp(-g[j], g, w2)
+        if res.status == "optimal" and -res.value > w[j] + 1e-8:
+            # centre of the facet: Chebyshev ball of the facet inside its hyperplane
+            others = np.delete(np.arange(m), j)
+            ge = np.vstack([g[others], g[j : j + 1], -g[j : j + 1]])
+            we = np.concatenate([w[others], [w[j], -w[j]]])
+            norms = np.linalg.norm(g[others] - np.outer(g[others] @ g[j], g[j]), axis=1)
+            aub = np.zeros((ge.shape[0] + 1, n + 1))
+            aub[:, :n] = np.vstack([ge, np.zeros((1, n))])
+            aub[: len(others), n] = norms
+            aub[-1, n] = -1.0
+            c = np.zeros(n + 1)
+            c[n] = -1.0
+            r2 = solve_lp(c, aub, np.concatenate([we, [0.0]]))
+            if r2.status == "optimal" and r2.x[n] > 1e-10:
+                mask[j] = True
+                centres[j] = r2.x[:n]
+    return mask, centres
+
+
+class _Index:
+    """Growable store of all regions for vectorised point location: a bounding box per
+    region (from its vertices) filters the candidates, padded facet arrays test them."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.k = 16  # facets per region (padded; grows)
+        self.cap = 1024
+        self.g = np.zeros((self.cap, self.k, n))
+        self.w = np.ones((self.cap, self.k))
+        self.lo = np.zeros((self.cap, n))
+        self.hi = np.zeros((self.cap, n))
+        self.size = 0
+
+    def add(self, g: F64, w: F64, lo: F64, hi: F64) -> None:
+        kf = g.shape[0]
+        if kf > self.k:
+            k2 = max(kf, 2 * self.k)
+            g2 = np.zeros((self.cap, k2, self.n))
+            w2 = np.ones((self.cap, k2))
+            g2[:, : self.k], w2[:, : self.k] = self.g, self.w
+            self.g, self.w, self.k = g2, w2, k2
+        if self.size == self.cap:
+            self.cap *= 2
+            for name in ("g", "w", "lo", "hi"):
+                arr = getattr(self, name)
+                big = (
+                    np.ones((self.cap, *arr.shape[1:]))
+                    if name == "w"
+                    else np.zeros((self.cap, *arr.shape[1:]))
+                )
+                big[: self.size] = arr
+                setattr(self, name, big)
+        i = self.size
+        self.g[i, :kf] = g
+        self.w[i, :kf] = w
+        self.lo[i] = lo - 1e-9
+        self.hi[i] = hi + 1e-9
+        self.size += 1
+
+    def locate(self, pts: F64, tol: float = IN_TOL) -> NDArray[np.int64]:
+        """Region index holding each point (rows of pts), -1 if none."""
+        out = np.full(pts.shape[0], -1, dtype=np.int64)
+        if self.size == 0:
+            return out
+        lo, hi = self.lo[: self.size], self.hi[: self.size]
+        if pts.shape[0] == 1:
+            p = pts[0]
+            cand = np.flatnonzero((lo <= p).all(axis=1) & (hi >= p).all(axis=1))
+            if cand.size:
+                ok = (self.g[cand] @ p - self.w[cand]).max(axis=1) <= tol
+                if ok.any():
+                    out[0] = cand[int(ok.argmax())]
+            return out
+        chunk = max(1, 400_000 // self.size)
+        for c0 in range(0, pts.shape[0], chunk):
+            p = pts[c0 : c0 + chunk]
+            inb = np.all((p[:, None, :] >= lo[None]) & (p[:, None, :] <= hi[None]), axis=2)
+            pi, ri = np.nonzero(inb)
+            if pi.size == 0:
+                continue
+            viol = np.einsum("pkn,pn->pk", self.g[ri], p[pi]) - self.w[ri]
+            ok = viol.max(axis=1) <= tol
+            pi, ri = pi[ok], ri[ok]
+            sub = out[c0 : c0 + chunk]
+            sub[pi[::-1]] = ri[::-1]  # first region wins
+        return out
+
+
+class _Progress:
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.last = 0.0
+        self.t0 = time.perf_counter()
+
+    def show(self, text: str, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if force or now - self.last > 0.25:
+            self.last = now
+            sys.stderr.write(f"\r[mpqp {now - self.t0:6.1f} s] {text}\033[K")
+            sys.stderr.flush()
+
+    def done(self, text: str) -> None:
+        if self.enabled:
+            sys.stderr.write(f"\r[mpqp] {text}\033[K\n")
+            sys.stderr.flush()
+
+
+class Explorer:
+    """State of one exploration (see module docstring)."""
+
+    def __init__(
+        self, p: MpQp, *, progress: bool | None = None, seed: int = 0, coverage_points: int = 20_000
+    ) -> None:
+        self.p = p
+        self.s = _Scaled(p)
+        self.rng = np.random.default_rng(seed)
+        self.coverage_points = coverage_points
+        self.regions: list[Region] = []
+        self.by_active: dict[tuple[int, ...], int] = {}
+        self.rejected: set[tuple[int, ...]] = set()
+        self.index = _Index(self.s.n)
+        self.queue: deque[int] = deque()
+        show = sys.stderr.isatty() if progress is None else progress
+        self.bar = _Progress(show)
+        self.stats: dict[str, Any] = {
+            "qhull_fallbacks": 0,
+            "lower_dim_dropped": 0,
+            "facet_steps": 0,
+            "steps_by_neighbour": 0,
+            "steps_by_qp": 0,
+            "boundary_facets": 0,
+            "licq_failures": 0,
+            "coverage_seeds": 0,
+            "unresolved_points": 0,
+        }
+
+    # -- active-set identification at a point ---------------------------------------
+    def active_at(self, t: F64) -> tuple[int, ...] | None | str:
+        """Optimal active set at t (tuple), "infeasible", or None if unresolved."""
+        status, y, lam, slack = self.s.solve(t)
+        if status == "infeasible":
+            return "infeasible"
+        if status != "optimal":
+            return None
+        scale = max(1.0, float(np.max(lam)))
+        strong = [i for i in range(self.s.m) if lam[i] > 1e-6 * scale]
+        weak = [i for i in np.argsort(slack) if slack[i] < 1e-6 and i not in strong]
+        cands: list[tuple[int, ...]] = [tuple(strong)]
+        for k in range(1, len(weak) + 1):
+            cands.append(tuple(sorted(strong + [int(i) for i in weak[:k]])))
+        for i in sorted(strong, key=lambda i: lam[i]):
+            cands.append(tuple(j for j in strong if j != i))
+        for act in cands:
+            if self._holds(act, t):
+                return act
+        return None
+
+    def _holds(self, act: tuple[int, ...], t: F64, tol: float = IN_TOL) -> bool:
+        aff = self.s.affine(act)
+        if aff is None:
+            return False
+        rows = self.s.rows(act, aff)
+        if rows is None:
+            return False
+        g, w, _ = rows
+        return bool(np.max(g @ t - w) <= tol)
+
+    # -- region construction --------------------------------------------------------
+    def add_region(self, act: tuple[int, ...]) -> int | None:
+        """Build and store the region of act; None if empty/lower-dimensional/LICQ fails."""
+        if act in self.by_active:
+            return self.by_active[act]
+        if act in self.rejected:
+            return None
+        aff = self.s.affine(act)
+        rows = self.s.rows(act, aff) if aff is not None else None
+        if aff is None:
+            self.stats["licq_failures"] += 1
+        if rows is None:
+            self.rejected.add(act)
+            return None
+        g, w, kinds = rows
+        # rows the box alone proves redundant (max over the box of g·t is Σ|g|)
+        box_red = np.abs(g).sum(axis=1) <= w - 1e-9
+        box_red[[k[0] == "b" for k in kinds]] = False
+        keep = ~box_red
+        g, w = g[keep], w[keep]
+        kinds = [k for k, kp in zip(kinds, keep, strict=True) if kp]
+        ball = chebyshev_ball(g, w, r_max=1.0)
+        if ball is None or ball[1] < R_MIN:
+            self.stats["lower_dim_dropped"] += 1
+            self.rejected.add(act)
+            return None
+        centre, radius = ball
+        res = _facets_by_vertices(g, w, centre)
+        verts: F64 | None
+        if res is None:
+            self.stats["qhull_fallbacks"] += 1
+            mask, fcent = _facets_by_lp(g, w)
+            verts = None
+        else:
+            mask, fcent, verts = res
+        # drop coincident facets (same hyperplane twice): keep the first
+        seen: set[tuple[float, ...]] = set()
+        for j in np.nonzero(mask)[0]:
+            key = tuple(np.round(np.append(g[j], w[j]), 9).tolist())
+            if key in seen:
+                mask[j] = False
+            seen.add(key)
+        g, w, fcent = g[mask], w[mask], fcent[mask]
+        kinds = [k for k, kp in zip(kinds, mask, strict=True) if kp]
+        region = self._physical(act, aff, g, w, verts, centre, radius)
+        region.g_t, region.w_t, region.kinds, region.centres_t = g, w, kinds, fcent
+        idx = len(self.regions)
+        self.regions.append(region)
+        self.by_active[act] = idx
+        if verts is None:
+            lo, hi = -np.ones(self.s.n), np.ones(self.s.n)
+        else:
+            lo, hi = verts.min(axis=0), verts.max(axis=0)
+        self.index.add(g, w, lo, hi)
+        self.queue.append(idx)
+        return idx
+
+    def _physical(
+        self,
+        act: tuple[int, ...],
+        aff: Any,
+        g: F64,
+        w: F64,
+        verts: F64 | None,
+        centre: F64,
+        radius: float,
+    ) -> Region:
+        s = self.s
+        a = g / s.d[None, :]
+        c = w + a @ s.c
+        nrm = np.linalg.norm(a, axis=1)
+        facets = np.hstack([a / nrm[:, None], (c / nrm)[:, None]])
+        Zt, z0 = aff[0][: s.n_u], aff[1][: s.n_u]
+        du = s.dz[: s.n_u]
+        Fl = du[:, None] * Zt / s.d[None, :]
+        gl = du * z0 - Fl @ s.c
+        law = np.hstack([Fl, gl[:, None]])
+        v_phys = None if verts is None else s.c + verts * s.d
+        return Region(
+            act,
+            np.ascontiguousarray(facets),
+            np.ascontiguousarray(law),
+            v_phys,
+            s.to_theta(centre),
+            radius,
+        )
+
+    # -- exploration ------------------------------------------------------------------
+    def seed_at(self, t: F64) -> bool:
+        """Start from a point: returns True if a new region was added."""
+        for attempt in range(5):
+            tp = t if attempt == 0 else np.clip(t + self.rng.normal(0, 1e-6, t.shape), -1, 1)
+            act = self.active_at(tp)
+            if act == "infeasible":
+                return False
+            if isinstance(act, tuple):
+                before = len(self.regions)
+                if self.add_region(act) is not None and len(self.regions) > before:
+                    return True
+                if act in self.by_active:
+                    return False
+        self.stats["unresolved_points"] += 1
+        return False
+
+    def _step(self, region: Region, j: int) -> None:
+        kind, idx = region.kinds[j]
+        if kind == "b":
+            return
+        self.stats["facet_steps"] += 1
+        gj = region.g_t[j]
+        t_cross = region.centres_t[j] + STEP * gj
+        if np.any(np.abs(t_cross) > 1.0):
+            t_cross = np.clip(t_cross, -1.0, 1.0)
+            if gj @ t_cross - region.w_t[j] <= 0:
+                return  # the facet meets the box there; nothing lies across inside it
+        act = region.active
+        guess = (
+            tuple(sorted(set(act) | {idx})) if kind == "p" else tuple(i for i in act if i != idx)
+        )
+        known = self.by_active.get(guess)
+        if known is not None and self._inside(known, t_cross):
+            return
+        if known is None and guess not in self.rejected:
+            centre_ok = self._holds(guess, region.centres_t[j], tol=1e-8)
+            if (centre_ok or self._holds(guess, t_cross)) and self.add_region(guess) is not None:
+                self.stats["steps_by_neighbour"] += 1
+                if self._inside(self.by_active[guess], t_cross):
+                    return
+        hit = int(self.index.locate(t_cross[None, :])[0])
+        if hit >= 0:
+            return
+        self.stats["steps_by_qp"] += 1
+        found = self.active_at(t_cross)
+        if found == "infeasible":
+            self.stats["boundary_facets"] += 1
+            return
+        if not self.seed_at(t_cross):
+            if int(self.index.locate(t_cross[None, :])[0]) < 0:
+                self.stats["unresolved_points"] += 1
+
+    def _inside(self, r: int, t: F64) -> bool:
+        reg = self.regions[r]
+        return bool(np.max(reg.g_t @ t - reg.w_t) <= IN_TOL)
+
+    def drain(self) -> None:
+        while self.queue:
+            r = self.queue.popleft()
+            region = self.regions[r]
+            for j in range(len(region.kinds)):
+                self._step(region, j)
+            self.bar.show(
+                f"regions {len(self.regions)}, queue {len(self.queue)}, "
+                f"LPs {LpCounter.lps - self._lp0}, QPs {self.s.qp.solves}"
+            )
+
+    def run(self) -> MpQpSolution:
+        t0 = time.perf_counter()
+        self._lp0 = LpCounter.lps
+        n = self.s.n
+        start = self.rng.uniform(-1e-3, 1e-3, n)
+        if not self.seed_at(start):
+            # origin infeasible: look for any feasible point
+            for t in self.rng.uniform(-1, 1, (2000, n)):
+                if self.seed_at(t):
+                    break
+        self.drain()
+        # coverage certificate by dense sampling, repeated until nothing is left
+        rounds = 0
+        n_checked = 0
+        n_infeasible = 0
+        while True:
+            rounds += 1
+            pts = self.rng.uniform(-1.0, 1.0, (self.coverage_points, n))
+            where = self.index.locate(pts)
+            missing = pts[where < 0]
+            n_checked += pts.shape[0]
+            new = 0
+            n_before = len(self.regions)
+            for t in missing:
+                if len(self.regions) > n_before and int(self.index.locate(t[None, :])[0]) >= 0:
+                    continue
+                act = self.active_at(t)
+                if act == "infeasible":
+                    n_infeasible += 1
+                    continue
+                if self.seed_at(t):
+                    new += 1
+                    self.stats["coverage_seeds"] += 1
+                    self.drain()
+            if new == 0 or rounds >= 20:
+                break
+        if not self.regions:
+            raise BuildError(f"axis '{self.p.axis}': the mp-QP is infeasible on the whole box")
+        n_facets = sum(r.facets.shape[0] for r in self.regions)
+        self.stats.update(
+            {
+                "regions": len(self.regions),
+                "facets": n_facets,
+                "lps": LpCounter.lps - self._lp0,
+                "qps": self.s.qp.solves,
+                "coverage_rounds": rounds,
+                "coverage_points": n_checked,
+                "coverage_infeasible": n_infeasible,
+                "time_s": time.perf_counter() - t0,
+            }
+        )
+        self.bar.done(
+            f"{len(self.regions)} regions, {n_facets} facets, {self.stats['lps']} LPs, "
+            f"{self.stats['qps']} QPs, {self.stats['time_s']:.2f} s"
+        )
+        return MpQpSolution(self.regions, self.stats)
+
+
+def solve_mpqp(
+    p: MpQp, *, progress: bool | None = None, seed: int = 0, coverage_points: int = 20_000
+) -> MpQpSolution:
+    """All full-dimensional critical regions of ``p`` covering its feasible parameter set."""
+    return Explorer(p, progress=progress, seed=seed, coverage_points=coverage_points).run()

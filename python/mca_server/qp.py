@@ -1,0 +1,148 @@
+"""Clarabel wrappers: QP at a parameter, LP, Chebyshev ball. The only module importing clarabel.
+
+Every problem has inequality constraints only (``A x ≤ b``, Clarabel's nonnegative cone on
+the slack ``s = b − A x``). ``QpSolver`` builds the solver once for fixed ``H, A`` and then
+only updates ``q`` and ``b`` (one solve of the 4-variable mp-QP costs ~40 µs this way).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+F64 = NDArray[np.float64]
+
+_SOLVED = ("Solved", "AlmostSolved")
+_INFEASIBLE = ("PrimalInfeasible", "AlmostPrimalInfeasible")
+
+
+def _settings(tight: bool) -> clarabel.DefaultSettings:
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    s.presolve_enable = False  # keep every row so multipliers line up with A
+    if tight:
+        s.tol_gap_abs = 1e-12
+        s.tol_gap_rel = 1e-12
+        s.tol_feas = 1e-12
+        s.tol_ktratio = 1e-10
+        s.max_iter = 400
+    return s
+
+
+@dataclass
+class QpResult:
+    """Outcome of one solve. ``status`` is ``"optimal"``, ``"infeasible"`` or ``"failed"``."""
+
+    status: str
+    x: F64
+    multipliers: F64  # λ ≥ 0 of every inequality row
+    slack: F64  # b − A x
+    detail: str = ""
+
+    @property
+    def optimal(self) -> bool:
+        return self.status == "optimal"
+
+
+def _status(raw: object) -> str:
+    name = str(raw)
+    if name in _SOLVED:
+        return "optimal"
+    if name in _INFEASIBLE:
+        return "infeasible"
+    return "failed"
+
+
+class QpSolver:
+    """``min ½xᵀHx + qᵀx s.t. A x ≤ b`` for fixed ``H, A`` and changing ``q, b``."""
+
+    def __init__(self, H: F64, A: F64, *, tight: bool = True) -> None:
+        self.n = int(H.shape[0])
+        self.m = int(A.shape[0])
+        self._P = sp.triu(sp.csc_matrix(H), format="csc")
+        self._A = sp.csc_matrix(A)
+        self._cones = [clarabel.NonnegativeConeT(self.m)]
+        self._settings = _settings(tight)
+        self._solver: clarabel.DefaultSolver | None = None
+        self.solves = 0
+
+    def solve(self, q: F64, b: F64) -> QpResult:
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        b = np.ascontiguousarray(b, dtype=np.float64)
+        self.solves += 1
+        if self._solver is None:
+            self._solver = clarabel.DefaultSolver(
+                self._P, q, self._A, b, self._cones, self._settings
+            )
+        else:
+            self._solver.update(q=q, b=b)
+        sol = self._solver.solve()
+        status = _status(sol.status)
+        x = np.asarray(sol.x, dtype=np.float64)
+        return QpResult(
+            status,
+            x,
+            np.asarray(sol.z, dtype=np.float64),
+            np.asarray(sol.s, dtype=np.float64),
+            str(sol.status),
+        )
+
+
+def solve_qp(H: F64, q: F64, A: F64, b: F64, *, tight: bool = True) -> QpResult:
+    """One-off QP solve (builds a fresh solver)."""
+    return QpSolver(H, A, tight=tight).solve(q, b)
+
+
+@dataclass
+class LpResult:
+    status: str  # "optimal" | "infeasible" | "failed"
+    x: F64
+    value: float
+
+
+class LpCounter:
+    """Counts LP solves (for the build statistics)."""
+
+    lps = 0
+
+
+def solve_lp(c: F64, A: F64, b: F64) -> LpResult:
+    """``min cᵀx s.t. A x ≤ b`` with Clarabel."""
+    LpCounter.lps += 1
+    n = int(c.shape[0])
+    P = sp.csc_matrix((n, n))
+    solver = clarabel.DefaultSolver(
+        P,
+        np.ascontiguousarray(c, dtype=np.float64),
+        sp.csc_matrix(A),
+        np.ascontiguousarray(b, dtype=np.float64),
+        [clarabel.NonnegativeConeT(A.shape[0])],
+        _settings(True),
+    )
+    sol = solver.solve()
+    status = _status(sol.status)
+    x = np.asarray(sol.x, dtype=np.float64)
+    return LpResult(status, x, float(c @ x) if status == "optimal" else float("nan"))
+
+
+def chebyshev_ball(G: F64, w: F64, r_max: float = 1.0) -> tuple[F64, float] | None:
+    """Centre and radius of the largest ball in ``{x : G x ≤ w}`` (radius capped at
+    ``r_max``), or ``None`` if the polytope is empty. Rows need not be normalised."""
+    norms = np.linalg.norm(G, axis=1)
+    n = G.shape[1]
+    Aub = np.zeros((G.shape[0] + 2, n + 1))
+    Aub[:-2, :n] = G
+    Aub[:-2, n] = norms
+    Aub[-2, n] = -1.0  # r ≥ 0
+    Aub[-1, n] = 1.0  # r ≤ r_max
+    bub = np.concatenate([w, [0.0, r_max]])
+    c = np.zeros(n + 1)
+    c[n] = -1.0
+    res = solve_lp(c, Aub, bub)
+    if res.status != "optimal":
+        return None
+    return res.x[:n], float(res.x[n])

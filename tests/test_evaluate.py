@@ -1,0 +1,35 @@
+"""evaluate: pure jobs on a process pool give the same rows as in-process; Pareto marking."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mca_server import config, evaluate, scenarios, tuning
+
+
+def test_jobs_on_a_process_pool_equal_in_process_runs() -> None:
+    cfg = config.default()
+    d = scenarios.drive("step_accel", rate_hz=100.0)[:400]
+    jobs = evaluate.make_jobs([("default", cfg)], [("step", d)], ["mpc", "washout"])
+    pooled = evaluate.run_jobs(jobs, workers=2)
+    local = [evaluate.run_job(j) for j in jobs]
+    for a, b in zip(pooled, local, strict=True):
+        assert a["algorithm"] == b["algorithm"]
+        assert np.isclose(evaluate.num(a, "rmse_sf"), evaluate.num(b, "rmse_sf"), rtol=0, atol=0)
+    assert evaluate.num(pooled[0], "violations") == 0.0
+    text = evaluate.format_table(pooled)
+    assert "mpc" in text and "washout" in text
+
+
+def test_pareto_front_and_grid_variants() -> None:
+    pts = [
+        tuning.Point("a", 0.5, 0.6, 0.9, 0),
+        tuning.Point("b", 0.6, 0.7, 0.5, 0),
+        tuning.Point("c", 0.7, 0.8, 0.95, 0),  # dominated by a and b
+        tuning.Point("d", 0.1, 0.1, 0.1, 3),  # violates: never on the front
+    ]
+    tuning.mark_pareto(pts)
+    assert [p.pareto for p in pts] == [True, True, False, False]
+    v = tuning.variants(None, {"cueing.xy.braking_time_s": [1.0, 2.0]})
+    assert [c.cueing["sway"].braking_time_s for _, c in v] == [1.0, 2.0]
+    assert [c.cueing["surge"].braking_time_s for _, c in v] == [1.0, 2.0]

@@ -1,0 +1,80 @@
+"""The HTML report renders in a real headless browser (Debian's chromium): it loads, every
+embedded image decodes, no console or script error, and the screenshot is not blank."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mca_server import config, omct, report, scenarios
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def _chromium(*args: str) -> subprocess.CompletedProcess[str]:
+    assert CHROMIUM, "chromium is required: apt-get install -y chromium"
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+           "--enable-logging=stderr", "--v=0", "--virtual-time-budget=8000", *args]  # fmt: skip
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> report.Report:
+    out = tmp_path_factory.mktemp("report")
+    short = scenarios.drive("double_lane_change", rate_hz=100.0)
+    short = short[(short[:, 0] >= 2.0) & (short[:, 0] <= 7.0)]
+    short[:, 0] -= short[0, 0]
+    csv = out / "dlc_short.csv"
+    scenarios.save_csv(csv, short)
+    return report.build(
+        config.default(),
+        [str(csv)],
+        out,
+        algorithms=("mpc", "washout"),
+        omct_frequencies=omct.FREQUENCIES_RAD_S[5:7],
+        agreement_stride=50,
+        workers=2,
+    )
+
+
+def test_report_files_and_content(built: report.Report) -> None:
+    out = built.html_path.parent
+    text = built.html_path.read_text(encoding="utf-8")
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert pngs == ["dlc_short-signals.png", "dlc_short-workspace.png", "omct-bode.png"]
+    assert text.count("data:image/png;base64,") == 3
+    assert (out / "metrics.csv").read_text().startswith("config,drive,algorithm")
+    assert "Explicit vs implicit MPC" in text and "mpc / washout" in text
+    rows = {r["algorithm"]: r for r in built.drives[0].rows}
+    assert set(rows) == {"mpc", "washout"}
+    assert rows["mpc"]["violations"] == 0.0
+    assert "max_abs_diff" in built.agreement, built.agreement
+    assert float(built.agreement["max_abs_diff"]) <= 1e-6  # type: ignore[arg-type]
+
+
+def test_report_renders_in_headless_chromium(built: report.Report, tmp_path: Path) -> None:
+    url = built.html_path.resolve().as_uri()
+    dom = _chromium("--dump-dom", url)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    body = re.search(r"<body([^>]*)>", dom.stdout)
+    assert body, dom.stdout[:500]
+    attrs = body.group(1)
+    assert 'data-images-ok="3"' in attrs, attrs  # every image decoded by the browser
+    assert "data-errors" not in dom.stdout, attrs  # script errors and console.error
+    console = [ln for ln in dom.stderr.splitlines() if "CONSOLE" in ln or "Uncaught" in ln]
+    assert console == [], console
+    shot = tmp_path / "shot.png"
+    res = _chromium(f"--screenshot={shot}", "--window-size=1280,2400", url)
+    assert res.returncode == 0 and shot.exists(), res.stderr[-2000:]
+    import matplotlib.pyplot as plt
+
+    img = np.asarray(plt.imread(str(shot)), dtype=np.float64)
+    assert img.shape[0] >= 2000 and img.shape[1] >= 1200
+    gray = img[..., :3].mean(axis=2)
+    assert gray.std() > 0.05  # text, tables and plots, not a blank page
+    assert (gray < 0.5).mean() > 0.005  # some dark ink (text, curves)

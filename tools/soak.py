@@ -1,0 +1,170 @@
+"""Soak benchmark of the server: N minutes at 1 kHz, figures from the MCAP log.
+
+    python tools/soak.py [--minutes 10] [--realtime-priority 0] [--out out/soak]
+
+Starts ``mca serve`` as its own process (default config, cached default table) and, in this
+process, a simulator that publishes the built-in drives back to back at 1 kHz over Zenoh on
+loopback. Engages, runs, parks, stops the server, then audits the log with ``mca replay``.
+Prints: late ticks (> 2 ms) and the worst lateness, input→command latency p50/p99/p99.9/max
+from the MCAP, lost samples, the server's RSS after warm-up and at the end, the log size
+and the audit time. Exit code 1 if a target is missed:
+no tick later than 2 ms, latency p99 <= 1 ms, 0 lost samples, RSS growth < 1 MB after
+warm-up, audit <= 10 s (for a 10-minute log).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from mca_server import config, scenarios
+from mca_server.build import cached_table_path
+from mca_server.keys import RigKeys
+from mca_server.replay import replay
+from mca_server.sim import publish_drive
+from mca_server.zenoh_config import client_config
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _rss_kb(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return 0
+
+
+def _drive(minutes: float) -> np.ndarray:
+    parts, t0 = [], 0.0
+    names = [n for n in scenarios.NAMES]
+    i = 0
+    while t0 < minutes * 60.0:
+        d = scenarios.drive(names[i % len(names)]).copy()
+        d[:, 0] += t0 - d[0, 0]
+        parts.append(d[:-1])
+        t0 = d[-1, 0]
+        i += 1
+    drive = np.vstack(parts)
+    return drive[drive[:, 0] < minutes * 60.0]
+
+
+def _control(session: zenoh.Session, key: str, req: str) -> dict[str, object]:
+    r = next(iter(session.get(key, payload=req, timeout=3.0)))
+    ok = r.ok
+    payload = ok.payload if ok is not None else r.err.payload  # type: ignore[union-attr]
+    return dict(json.loads(payload.to_string()))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--realtime-priority", type=int, default=0,
+                    help="SCHED_FIFO priority of the server (0 = off; needs root)")  # fmt: skip
+    ap.add_argument("--out", default="out/soak")
+    ap.add_argument("--warmup-s", type=float, default=30.0)
+    ap.add_argument("--table", help="table (default: the cached build of the default config)")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rig = f"soak{os.getpid()}"
+    cfg_text = config.default_text() + f'\n[service]\nrig = "{rig}"\nlog_dir = "{out}"\n'
+    cfg_text += f"\n[engine]\nrealtime_priority = {args.realtime_priority}\n"
+    cfg_path = out / "soak.toml"
+    cfg_path.write_text(cfg_text)
+    cfg = config.load(cfg_path)
+    table = Path(args.table) if args.table else cached_table_path(config.default())
+    log = out / "soak.mcap"
+    ep = f"tcp/127.0.0.1:{_free_port()}"
+    ready = out / "ready.json"
+    ready.unlink(missing_ok=True)
+    drive = _drive(args.minutes)
+    print(f"soak: {args.minutes} min, {len(drive)} samples at 1 kHz, table {table}", flush=True)
+    server = subprocess.Popen(
+        [sys.executable, "-m", "mca_server", "serve", "--config", str(cfg_path), "--table",
+         str(table), "--log", str(log), "--listen", ep, "--ready-file", str(ready)]
+    )  # fmt: skip
+    while not ready.exists():
+        if server.poll() is not None:
+            return 2
+        time.sleep(0.05)
+    keys = RigKeys(cfg.service.prefix, rig)
+    session = zenoh.open(client_config(ep))
+    time.sleep(0.3)
+    result: dict[str, object] = {}
+
+    def sim() -> None:
+        result["sim"] = publish_drive(
+            session, keys, drive, rate_hz=1000.0, first_seq=1,
+            realtime_priority=max(0, args.realtime_priority - 10),
+        )  # fmt: skip
+
+    t = threading.Thread(target=sim, daemon=True)
+    t.start()
+    time.sleep(0.3)
+    print("engage:", _control(session, keys.control, "engage"), flush=True)
+    t_start = time.monotonic()
+    rss: list[tuple[float, int]] = []
+    while t.is_alive():
+        rss.append((time.monotonic() - t_start, _rss_kb(server.pid)))
+        t.join(timeout=5.0)
+    print("park:", _control(session, keys.control, "park"), flush=True)
+    time.sleep(cfg.supervisor.park_time_s + 0.5)
+    rss.append((time.monotonic() - t_start, _rss_kb(server.pid)))
+    session.close()  # type: ignore[no-untyped-call]
+    server.send_signal(signal.SIGTERM)
+    server.wait(timeout=30)
+    t0 = time.perf_counter()
+    rep = replay(log)
+    audit_s = time.perf_counter() - t0
+    after = [kb for ts, kb in rss if ts >= args.warmup_s] or [rss[-1][1]]
+    growth_kb = after[-1] - after[0]
+    lat = rep["latency_us"]
+    figures = {
+        "minutes": args.minutes,
+        "ticks": rep["ticks"],
+        "late_ticks_over_2ms": rep["late_ticks"],
+        "max_lateness_us": rep["max_lateness_us"],
+        "latency_us": lat,
+        "period_jitter_us": rep["period_jitter_us"],
+        "lost_samples": rep["lost_samples"],
+        "rejected_samples": rep["rejected_samples"],
+        "command_seq_gaps": rep["command_seq_gaps"],
+        "limit_violations": rep["limit_violations"],
+        "deterministic": rep["deterministic"],
+        "rss_kb_after_warmup": after[0],
+        "rss_kb_end": after[-1],
+        "rss_growth_kb": growth_kb,
+        "log_mb": round(log.stat().st_size / 1e6, 1),
+        "audit_s": round(audit_s, 2),
+        "sim_max_send_late_us": getattr(result.get("sim"), "max_late_us", None),
+    }
+    print(json.dumps(figures, indent=1))
+    targets = {
+        "no tick later than 2 ms": rep["late_ticks"] == 0,
+        "latency p99 <= 1 ms": lat["p99"] is not None and lat["p99"] <= 1000.0,
+        "0 lost samples": rep["lost_samples"] == 0,
+        "RSS growth < 1 MB after warm-up": growth_kb < 1024,
+        "audit <= 10 s per 10 min": audit_s <= 10.0 * max(args.minutes, 1e-9) / 10.0 + 0.5,
+    }
+    for name, ok in targets.items():
+        print(f"  {'PASS' if ok else 'MISS'}  {name}")
+    return 0 if all(targets.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
