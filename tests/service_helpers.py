@@ -12,7 +12,6 @@ concatenated) to OUT_FILE when it gets SIGTERM.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -23,6 +22,10 @@ from pathlib import Path
 from typing import Any
 
 HERE = Path(__file__).resolve().parent
+GOLDEN = HERE / "golden"
+#: The service tests run the committed golden table (a real build: heave explicit MPC,
+#: surge/sway classical washout) and its config: no table build in the test run.
+BASE_CONFIG = GOLDEN / "small.toml"
 
 
 def free_port() -> int:
@@ -32,21 +35,19 @@ def free_port() -> int:
 
 
 def service_table() -> Path:
-    """The table the service tests run: ``$MCA_TEST_TABLE`` or the cached default table."""
-    env = os.environ.get("MCA_TEST_TABLE")
-    if env:
-        return Path(env)
-    from mca_server import config
-    from mca_server.build import cached_table_path
+    """The table the service tests run (built from ``BASE_CONFIG``)."""
+    return GOLDEN / "heave_small.mcat"
 
-    return cached_table_path(config.default())
+
+def base_config() -> Any:
+    from mca_server import config
+
+    return config.load(BASE_CONFIG)
 
 
 def write_config(tmp: Path, rig: str, **sections: dict[str, Any]) -> Path:
-    """The default config with ``[service] rig = RIG`` and extra sections (TOML values)."""
-    from mca_server import config
-
-    text = config.default_text()
+    """``BASE_CONFIG`` with ``[service] rig = RIG`` and extra sections (TOML values)."""
+    text = BASE_CONFIG.read_text()
     service = {"rig": rig, "log_dir": str(tmp / "logs"), **sections.pop("service", {})}
     sections = {"service": service, **sections}
     for name, values in sections.items():
@@ -62,11 +63,13 @@ def mca(*args: str, **kw: Any) -> subprocess.Popen[bytes]:
 
 
 def start_server(
-    cfg: Path, table: Path, log: Path, endpoint: str, tmp: Path
+    cfg: Path, table: Path, log: Path, endpoint: str | None, tmp: Path, cwd: Path | None = None
 ) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
+    """``mca serve`` in its own process; ``endpoint`` None: the config's zenoh file."""
     ready = tmp / f"ready-{time.monotonic_ns()}.json"
+    listen = ["--listen", endpoint] if endpoint else []
     proc = mca("serve", "--config", str(cfg), "--table", str(table), "--log", str(log),
-               "--listen", endpoint, "--ready-file", str(ready),
+               *listen, "--ready-file", str(ready), cwd=cwd,
                stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
     deadline = time.monotonic() + 20.0
     while not ready.exists():

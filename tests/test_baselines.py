@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mca_server import adaptive, baselines, config, metrics, scenarios
+from mca_server import adaptive, baselines, config, metrics, optimal, scenarios
 from mca_server.build import cached_table_path
 from mca_server.cue import cue
 
@@ -46,9 +46,12 @@ def test_closed_loop_implicit_mpc_matches_the_explicit_core(cfg: config.Config) 
     assert np.max(np.abs(imp - core)) <= 1e-6
 
 
-def test_adaptive_washout_is_inside_limits_and_better_than_no_motion(cfg: config.Config) -> None:
+@pytest.mark.parametrize("algorithm", ["adaptive", "optimal"])
+def test_filter_baselines_are_inside_limits_and_better_than_no_motion(
+    cfg: config.Config, algorithm: str
+) -> None:
     veh = _window("slalom", 0.0, 8.0)
-    sim = adaptive.run(cfg, veh)
+    sim = (adaptive.run if algorithm == "adaptive" else optimal.run)(cfg, veh)
     m = metrics.evaluate(veh, sim, cfg)
     assert m["summary"]["violations"] == 0.0  # type: ignore[index]
     still = np.zeros_like(sim)

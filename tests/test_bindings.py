@@ -9,7 +9,6 @@ table from the build cache.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -77,13 +76,49 @@ def test_rust_matches_python_on_golden_tables() -> None:
         _compare(path, seed=100 + i)
 
 
-def test_rust_matches_python_on_default_2dof_table(tmp_path: Path) -> None:
-    os.environ.setdefault("MCA_CACHE_DIR", str(Path.home() / ".cache" / "mca"))
+SMALL_2DOF = (GOLDEN / "small.toml").read_text().split("[mpc]")[0] + """
+[mpc]
+sample_time_s = 0.1
+horizon = 3
+control_horizon = 1
+
+[cueing.surge]
+model = "2dof"
+
+[cueing.sway]
+model = "washout"
+
+[cueing.heave]
+model = "washout"
+
+[cueing.yaw]
+model = "off"
+"""
+
+
+def test_rust_matches_python_on_a_built_2dof_table(tmp_path: Path) -> None:
+    """A real 2-DOF table from the builder (N = 3, Nc = 1: a few hundred regions, seconds)."""
+    from mca_server.build import build_to_file
+
+    cfg = config.loads(SMALL_2DOF)
+    path = tmp_path / "surge.mcat"
+    build_to_file(cfg, path, verify_points=50)  # verification is the builder's own test
+    rust = _core.Table(str(path))
+    assert rust.axes == ["surge"] and rust.n_theta("surge") == 5 and rust.n_u("surge") == 2
+    assert rust.n_regions("surge") > 50
+    _compare(path, seed=7)
+
+
+@pytest.mark.slow
+def test_rust_matches_python_on_default_2dof_table() -> None:
+    """The default config's table (all four axes) from the build cache; built if missing
+    (minutes on a loaded 2-core machine, hence slow)."""
     from mca_server.build import cached_table_path
 
     path = cached_table_path(config.default())
     rust = _core.Table(str(path))
-    assert "surge" in rust.axes and rust.n_theta("surge") == 5
+    assert rust.axes == ["surge", "sway", "heave", "yaw"]
+    assert rust.n_theta("surge") == 5 and rust.n_theta("heave") == 3
     _compare(path, seed=7)
 
 
@@ -224,3 +259,19 @@ def test_constants_and_clock() -> None:
     b = _core.monotonic_ns()
     c = time.monotonic_ns()
     assert a <= b <= c
+
+
+def test_push_then_step_equals_several_samples_in_one_tick(tmp_path: Path) -> None:
+    path = str(write_grid_table(tmp_path / "grid.mcat", k=2, stable_law=True))
+    a, b = _core.Cueing(path), _core.Cueing(path)
+    s1 = [1.0, 0.0, 0.0, 0.0, G_PLUS, 0.0, 0.0, 0.0]
+    s2 = [2.0, 0.0005, 0.0, 0.0, G_PLUS + 1.0, 0.0, 0.0, 0.0]
+    assert a.push(s1) == "accepted"
+    out_a = a.step(s2)
+    b.step(s2)  # only the latest sample matters for the reference
+    np.testing.assert_array_equal(out_a, _core.Cueing(path).step(s2))
+    assert a.counters["accepted"] == 2 and b.counters["accepted"] == 1
+    assert a.push(s1) == "out_of_order"
+
+
+G_PLUS = 9.80665 + 0.5

@@ -75,13 +75,11 @@ def test_bad_config_via_subprocess(tmp_path: Path) -> None:
     assert run.returncode == 2
     assert "'mpc.horizon' = 0 is out of range" in run.stderr.strip()
     assert run.stderr.strip().count("\n") == 0 and not out.exists()
-    run = subprocess.run(
-        [*MCA, "build", str(tmp_path / "none.toml"), "-o", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert run.returncode == 2 and "cannot read config" in run.stderr
+
+
+def test_missing_config_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["build", str(tmp_path / "none.toml"), "-o", str(tmp_path / "t.mcat")]) == 2
+    assert "cannot read config" in capsys.readouterr().err
 
 
 def test_verify_points_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
@@ -173,14 +171,16 @@ def test_cache_builds_once_and_rebuilds_a_corrupt_entry(
 ) -> None:
     monkeypatch.setenv("MCA_CACHE_DIR", str(tmp_path / "cache"))
     cfg = config.load(SMALL)
-    path = build.cached_table_path(cfg)
+    path = build.cached_table_path(cfg, verify_points=500)
     assert path == tmp_path / "cache" / f"{cfg.hash}.mcat"
     stamp = path.stat().st_mtime_ns
-    assert build.cached_table_path(cfg) == path and path.stat().st_mtime_ns == stamp
+    assert build.cached_table_path(cfg, verify_points=500) == path
+    assert path.stat().st_mtime_ns == stamp  # not rebuilt
     data = bytearray(path.read_bytes())
     data[100] ^= 0xFF
     path.write_bytes(bytes(data))
     with pytest.raises(table_io.TableError, match="CRC mismatch"):
         Table.load(path)
-    assert build.cached_table_path(cfg) == path
+    assert build.cached_table_path(cfg, verify_points=500) == path
     Table.load(path, expect_config=cfg)  # rebuilt, valid again
+    assert os.listdir(path.parent) == [path.name]

@@ -135,24 +135,39 @@ def test_bad_vehicle_arrays_are_input_errors(cache: Path) -> None:
     ],
 )
 def test_bad_csv_exits_2_with_one_line(
-    tmp_path: Path, cache: Path, content: str, message: str
+    tmp_path: Path,
+    cache: Path,
+    content: str,
+    message: str,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text(content)
+    code = main(["cue", "--config", str(CONFIG), str(bad), "-o", str(tmp_path / "o.csv")])
+    assert code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("mca cue: error:") and "bad.csv" in lines[0]
+    assert message in lines[0]
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_the_mca_program_exits_2_with_one_line(tmp_path: Path, cache: Path) -> None:
+    """The same through a real process: exit status and stderr as a user sees them."""
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,ax,ay,az,p,q\n0,0,0,9.8,0,0\n")
     mca = shutil.which("mca")
     cmd = [mca] if mca else [sys.executable, "-m", "mca_server"]
     proc = subprocess.run(
         [*cmd, "cue", "--config", str(CONFIG), str(bad), "-o", str(tmp_path / "o.csv")],
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=120,
     )
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("mca cue: error:") and "bad.csv" in lines[0]
-    assert message in lines[0]
-    assert not (tmp_path / "o.csv").exists()
+    assert lines[0].startswith("mca cue: error:") and "lacks column(s) r" in lines[0]
 
 
 def test_missing_input_file_exits_2(

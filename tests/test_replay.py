@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from mca_server import _core, config, protocol, scenarios
+from mca_server import _core, protocol, scenarios
 from mca_server.cli import main as cli_main
 from mca_server.recorder import Recorder
 from mca_server.service import table_hash
-from service_helpers import service_table
+from service_helpers import base_config, service_table
 
 PERIOD_NS = 1_000_000
 T0_NS = 10_000_000_000
@@ -34,7 +34,7 @@ def _write_log(
     """Cue a drive with the real core (one input per tick, engage at tick 5) and log it the
     way the server does; known latencies (rx 300 µs before the tick, publish 50 µs after),
     a lost sample (seq 40 never sent) and late ticks (``late``: tick → lateness µs)."""
-    cfg = config.default()
+    cfg = base_config()
     drive = scenarios.drive("double_lane_change")
     cue = _core.Cueing(str(table), "mpc", 1000.0, True)
     rec = Recorder(

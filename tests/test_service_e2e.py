@@ -24,6 +24,7 @@ from mca_server.recorder import CDR_TOPICS
 from mca_server.replay import replay
 from service_helpers import (
     StatusWatch,
+    base_config,
     client,
     control,
     free_port,
@@ -38,7 +39,7 @@ from service_helpers import (
 # the core runs the supervisor settings of the table's config (the server refuses a table
 # built for other settings), so the tests use the default config's values
 SUPERVISOR = {
-    k: getattr(config.default().supervisor, k)
+    k: getattr(base_config().supervisor, k)
     for k in ("engage_time_s", "park_time_s", "stale_timeout_s")
 }
 

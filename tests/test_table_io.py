@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import struct
-import subprocess
-import sys
 import zlib
 from collections.abc import Callable
 from dataclasses import replace
@@ -218,16 +217,21 @@ def test_newer_minor_and_unknown_keys_are_accepted(toy_bytes: bytes) -> None:
     table_io.read_bytes(with_meta(toy_bytes, add))
 
 
-def test_golden_toy_file_matches_and_check_script_passes() -> None:
-    assert (GOLDEN / "toy.mcat").read_bytes() == table_io.write_bytes([toy_table()], CFG)
-    run = subprocess.run(
-        [sys.executable, str(ROOT / "tools" / "regen_golden.py"), "--check"],
-        capture_output=True,
-        text=True,
-        timeout=120,
+def load_regen_golden() -> Any:
+    spec = importlib.util.spec_from_file_location(
+        "regen_golden", ROOT / "tools" / "regen_golden.py"
     )
-    assert run.returncode == 0, run.stdout + run.stderr
-    assert "toy.mcat: identical" in run.stdout
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_golden_files_match_a_fresh_build(capsys: pytest.CaptureFixture[str]) -> None:
+    assert (GOLDEN / "toy.mcat").read_bytes() == table_io.write_bytes([toy_table()], CFG)
+    assert load_regen_golden().main(["--check"]) == 0  # rebuilds heave_small.mcat in memory
+    out = capsys.readouterr().out
+    assert "toy.mcat: identical" in out and "heave_small.mcat: " in out and "SKIP" not in out
 
 
 # ----------------------------------------------------------------------------- corruption
@@ -405,16 +409,15 @@ def test_writer_refuses_a_bad_table() -> None:
 # ----------------------------------------------------------------------------- Rust agrees
 
 
-def test_rust_reader_agrees_with_python(tmp_path: Path) -> None:
+def assert_rust_agrees(path: Path, seed: int) -> None:
+    """The Rust reader loads ``path`` and locates / evaluates exactly like the Python one."""
     from mca_server import _core
 
-    tables = [grid_table(7, seed=4, name="surge"), toy_table()]
-    path = tmp_path / "two.mcat"
-    table_io.write(path, tables, CFG)
     rust = _core.Table(path)
-    assert rust.axes == ["surge", "yaw"] and rust.config_hash == CFG.hash
-    rng = np.random.default_rng(9)
-    for py in table_io.read(path)[2]:
+    header, _, axes = table_io.read(path)
+    assert rust.axes == [a.name for a in axes] and rust.config_hash == header.config_hash
+    rng = np.random.default_rng(seed)
+    for py in axes:
         assert rust.n_regions(py.name) == py.n_regions
         assert rust.max_tests(py.name) == py.extra["max_tests"]
         lo, hi = py.theta_min, py.theta_max
@@ -423,6 +426,16 @@ def test_rust_reader_agrees_with_python(tmp_path: Path) -> None:
             assert (region, inside) == py.locate(theta) and tests <= py.extra["max_tests"]
             u = rust.evaluate(py.name, theta)
             assert np.allclose(u, py.law_at(region, theta), rtol=1e-14, atol=1e-14)
+
+
+def test_rust_reader_agrees_with_python(tmp_path: Path) -> None:
+    from mca_server import _core
+
+    path = tmp_path / "two.mcat"
+    table_io.write(path, [grid_table(7, seed=4, name="surge"), toy_table()], CFG)
+    assert_rust_agrees(path, seed=9)
+    assert_rust_agrees(GOLDEN / "toy.mcat", seed=10)
+    assert_rust_agrees(GOLDEN / "heave_small.mcat", seed=11)
     data = path.read_bytes()
     for pos in range(0, len(data), 97):
         out = bytearray(data)
@@ -431,3 +444,23 @@ def test_rust_reader_agrees_with_python(tmp_path: Path) -> None:
         bad.write_bytes(bytes(out))
         with pytest.raises(TableError):
             _core.Table(bad)
+
+
+def test_golden_content_comparison_uses_its_tolerances() -> None:
+    spec = importlib.util.spec_from_file_location(
+        "regen_golden", ROOT / "tools" / "regen_golden.py"
+    )
+    assert spec is not None and spec.loader is not None
+    regen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(regen)
+    stored = (GOLDEN / "heave_small.mcat").read_bytes()
+    header, cfg_dict, (axis,) = table_io.read_bytes(stored)
+
+    def variant(**arrays: Any) -> bytes:
+        return table_io.encode([replace(axis, **arrays)], cfg_dict, header.config_hash)
+
+    assert regen.compare(stored, variant(laws=axis.laws * (1 + 1e-12))) == []
+    assert regen.compare(stored, variant(H=axis.H * (1 + 1e-13))) == []
+    problems = regen.compare(stored, variant(laws=axis.laws + 1e-3))
+    assert any("law of region" in p for p in problems)
+    assert any("mp-QP array b" in p for p in regen.compare(stored, variant(b=axis.b + 1e-6)))

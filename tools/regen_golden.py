@@ -30,6 +30,7 @@ SMALL_CONFIG = GOLDEN / "small.toml"
 MPQP_RTOL, MPQP_ATOL = 1e-9, 1e-12  # H, F, f, A, b, S, box
 LAW_RTOL, LAW_ATOL = 1e-7, 1e-9  # laws of regions matched by their optimal active set
 EVAL_POINTS, EVAL_ATOL = 2_000, 1e-7  # seeded evaluations: same feasibility, |du| <= atol
+GOLDEN_VERIFY_POINTS = 2_000  # verification of the built golden table (kept small: CI time)
 
 
 def _toy() -> bytes:
@@ -38,7 +39,10 @@ def _toy() -> bytes:
 
 def _heave_small() -> bytes:
     cfg = config.load(SMALL_CONFIG)
-    return table_io.write_bytes(build_table(cfg, verify_points=10_000), cfg)
+    tables = build_table(cfg, verify_points=GOLDEN_VERIFY_POINTS)
+    for t in tables:  # timings would make the bytes differ between runs
+        t.extra = {k: v for k, v in t.extra.items() if not k.endswith("_time_s")}
+    return table_io.write_bytes(tables, cfg)
 
 
 #: file name -> (builder of its bytes, must the bytes be identical?)

@@ -29,9 +29,9 @@ import numpy as np
 import zenoh
 
 from mca_server import config, scenarios
-from mca_server.build import cached_table_path
 from mca_server.keys import RigKeys
 from mca_server.replay import replay
+from mca_server.service import cached_table_for
 from mca_server.sim import publish_drive
 from mca_server.zenoh_config import client_config
 
@@ -77,17 +77,19 @@ def main() -> int:
                     help="SCHED_FIFO priority of the server (0 = off; needs root)")  # fmt: skip
     ap.add_argument("--out", default="out/soak")
     ap.add_argument("--warmup-s", type=float, default=30.0)
-    ap.add_argument("--table", help="table (default: the cached build of the default config)")
+    ap.add_argument("--config", help="base config TOML (default: the built-in default)")
+    ap.add_argument("--table", help="its table (default: the cached build of the config)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rig = f"soak{os.getpid()}"
-    cfg_text = config.default_text() + f'\n[service]\nrig = "{rig}"\nlog_dir = "{out}"\n'
+    base = Path(args.config).read_text() if args.config else config.default_text()
+    cfg_text = base + f'\n[service]\nrig = "{rig}"\nlog_dir = "{out}"\n'
     cfg_text += f"\n[engine]\nrealtime_priority = {args.realtime_priority}\n"
     cfg_path = out / "soak.toml"
     cfg_path.write_text(cfg_text)
     cfg = config.load(cfg_path)
-    table = Path(args.table) if args.table else cached_table_path(config.default())
+    table = Path(args.table) if args.table else cached_table_for(cfg)
     log = out / "soak.mcap"
     ep = f"tcp/127.0.0.1:{_free_port()}"
     ready = out / "ready.json"

@@ -8,6 +8,7 @@ classes of ``mca_server.errors``: ``TableError`` (bad table file or path), ``Con
 
 from collections.abc import Sequence
 from os import PathLike
+from pathlib import Path
 from typing import Any, Self, final
 
 import numpy as np
@@ -51,7 +52,7 @@ class Table:
     def producer(self) -> str:
         """Who wrote the file, e.g. ``mca 0.1.0``."""
     @property
-    def path(self) -> str | PathLike[str]:
+    def path(self) -> Path:
         """The file it was loaded from."""
     def n_regions(self, axis: str) -> int:
         """Number of critical regions of ``axis``."""
@@ -97,6 +98,9 @@ class Cueing:
         """Hand over ``sample`` = [seq, t, ax, ay, az, p, q, r] (or None: no new input) and
         run one tick; returns the 19-column command. A rejected sample is counted, the
         previous reference held (see ``last_verdict``)."""
+    def push(self, sample: Sequence[float]) -> str:
+        """Hand over one sample [seq, t, ax, ay, az, p, q, r] without ticking (as the engine
+        does with several samples in one tick); "accepted" or the rejection reason."""
     def run(self, vehicle: NDArray[np.float64]) -> NDArray[np.float64]:
         """Cue a whole drive: (n, 7) C-contiguous float64 [t, ax, ay, az, p, q, r] at any
         rate → (m, 19) at the tick rate (zero-order hold, t from the first row's to the

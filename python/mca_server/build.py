@@ -96,7 +96,7 @@ def cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "mca"
 
 
-def cached_table_path(cfg: Config, *, progress: bool = False) -> Path:
+def cached_table_path(cfg: Config, *, progress: bool = False, verify_points: int = 10_000) -> Path:
     """The path of ``cfg``'s table in the cache, building it first if needed."""
     path = cache_dir() / f"{cfg.hash}.mcat"
     if path.exists():
@@ -104,7 +104,7 @@ def cached_table_path(cfg: Config, *, progress: bool = False) -> Path:
         if problem is None:
             return path
         log.warning("rebuilding cached table %s: %s", path, problem)
-    build_to_file(cfg, path, progress=progress)
+    build_to_file(cfg, path, progress=progress, verify_points=verify_points)
     return path
 
 

@@ -68,19 +68,66 @@ def simulate(cfg: Config, vehicle: FloatArray, algorithm: str) -> FloatArray:
     raise McaError(f"unknown algorithm '{algorithm}' (known: {', '.join(ALGORITHMS)})")
 
 
+def core_run(cfg: Config, vehicle: FloatArray, algorithm: str) -> tuple[FloatArray, FloatArray]:
+    """The core's output *and* its per-tick diagnostics (``_core.TICK_COLUMNS`` rows).
+
+    Ticks one at a time through ``_core.Cueing.push/step`` with the zero-order hold of
+    ``cue_drive`` (at tick time t_k every sample with t <= t_k is handed over first), so the
+    output equals ``cue()``'s (checked in tests) and the saturation bound that clamped each
+    DOF is known per tick.
+    """
+    from mca_server import _core
+    from mca_server.cue import TICK_RATE_HZ, check_vehicle, table_for
+
+    rows = check_vehicle(vehicle)
+    c = _core.Cueing(str(table_for(cfg)), algorithm, TICK_RATE_HZ, False)
+    dt = 1.0 / TICK_RATE_HZ
+    t0 = float(rows[0, 0])
+    n = int((rows[-1, 0] - t0) / dt + 1e-9) + 1
+    out = np.empty((n, 19))
+    ticks = np.empty((n, len(_core.TICK_COLUMNS)))
+    nxt = 0
+    for k in range(n):
+        due = t0 + k * dt + 1e-9 * dt
+        while nxt < len(rows) and rows[nxt, 0] <= due:
+            c.push([float(nxt + 1), *rows[nxt].tolist()])
+            nxt += 1
+        out[k] = c.step(None)
+        out[k, 0] = t0 + k * dt
+        ticks[k] = c.last_tick
+    return out, ticks
+
+
+def measure(cfg: Config, drive: FloatArray, algorithm: str) -> tuple[FloatArray, dict[str, object]]:
+    """Simulate ``algorithm`` on ``drive`` and compute every metric: (output, flat metrics).
+
+    The core's algorithms run tick by tick (``core_run``) so that the saturation bounds
+    come from the core's own diagnostics; the others report only output-based bounds.
+    """
+    t0 = time.perf_counter()
+    ticks = None
+    if algorithm in ("mpc", "washout"):
+        sim, ticks = core_run(cfg, drive, algorithm)
+    else:
+        sim = simulate(cfg, drive, algorithm)
+    elapsed = time.perf_counter() - t0
+    row: dict[str, object] = dict(metrics.flatten(metrics.evaluate(drive, sim, cfg)))
+    if ticks is not None:
+        row.update(metrics.core_bounds(ticks))
+    row["cue_time_s"] = elapsed
+    return sim, row
+
+
 def run_job(job: Job) -> dict[str, object]:
     """Run one job: simulate, then every metric. Pure (config + drive in, metrics out)."""
-    t0 = time.perf_counter()
-    sim = simulate(job.config, job.drive, job.algorithm)
-    elapsed = time.perf_counter() - t0
+    _, metrics_row = measure(job.config, job.drive, job.algorithm)
     row: dict[str, object] = {
         "config": job.config_label,
         "config_hash": job.config.hash[:12],
         "drive": job.drive_label,
         "algorithm": job.algorithm,
     }
-    row.update(metrics.flatten(metrics.evaluate(job.drive, sim, job.config)))
-    row["cue_time_s"] = elapsed
+    row.update(metrics_row)
     return row
 
 

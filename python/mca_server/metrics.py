@@ -20,9 +20,12 @@ canal-perceived versions (``mca_server.vestibular``). Per axis:
 ``violations``      ticks outside any configured limit of that platform axis (position,
                     velocity, acceleration; angle, rate, angular acceleration by finite
                     difference of the rate) beyond a relative tolerance of ``VIOLATION_TOL``
-``bound_<name>``    share of ticks where that limit is active, computed from the outputs (the
-                    offline ``Cueing`` API returns commands only): ``|value| >= (1 - 1e-3)
-                    limit``, for pos, vel, acc, tilt, tilt_rate, tilt_acc
+``bound_<name>``    share of ticks where that limit is touched, from the outputs:
+                    ``|value| >= (1 - 1e-3) limit``, for pos, vel, acc, tilt, tilt_rate,
+                    tilt_acc (any algorithm)
+``core_bound_*``    for the core's algorithms (mpc, washout): the share of ticks each
+                    saturation bound (braking, velocity_limit, performance, viability)
+                    clamped the DOF, from the core's per-tick diagnostics (``core_bounds``)
 
 ``summary`` adds drive-level figures: ``rmse_sf`` (RMS of the norm of the 3-D specific-force
 error), ``rmse_sf_perceived``, ``violations`` (total) and ``duration_s``.
@@ -207,6 +210,35 @@ def _workspace(axis: str, sim: FloatArray, config: Config, dt_s: float) -> dict[
             viol |= x > bound * (1 + VIOLATION_TOL) + 1e-12
     row["violations"] = float(viol.sum())
     return row
+
+
+#: Codes of ``saturation::Bound`` in the core's per-tick diagnostics.
+BOUND_NAMES = ("none", "braking", "velocity_limit", "performance", "viability")
+
+
+def core_bounds(ticks: FloatArray) -> dict[str, float]:
+    """Share of ticks each saturation bound clamped each DOF, from the core's diagnostics.
+
+    ``ticks`` are ``_core.TICK_COLUMNS`` rows (``Cueing.last_tick`` per tick). Keys:
+    ``<axis>.core_bound_<name>`` for the linear DOF, ``<axis>.core_tilt_bound_<name>`` for
+    the tilt DOF of surge and sway, and ``fallback_share`` (ticks with an axis outside every
+    region, i.e. on the documented fallback law).
+    """
+    from mca_server import _core
+
+    col = {c: i for i, c in enumerate(_core.TICK_COLUMNS)}
+    out: dict[str, float] = {}
+    for axis in ("surge", "sway", "heave", "yaw"):
+        codes = ticks[:, col[f"bound_{axis}"]]
+        for k, name in enumerate(BOUND_NAMES[1:], start=1):
+            out[f"{axis}.core_bound_{name}"] = float(np.mean(codes == k))
+    for axis in ("surge", "sway"):
+        codes = ticks[:, col[f"tilt_bound_{axis}"]]
+        for k, name in enumerate(BOUND_NAMES[1:], start=1):
+            out[f"{axis}.core_tilt_bound_{name}"] = float(np.mean(codes == k))
+    mask = ticks[:, col["inside_mask"]].astype(np.int64)
+    out["fallback_share"] = float(np.mean(mask != 15))
+    return out
 
 
 def summary(vehicle: FloatArray, sim: FloatArray, config: Config) -> dict[str, float]:

@@ -57,7 +57,7 @@ class Region:
     # normalised data used by the exploration
     g_t: F64 = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
     w_t: F64 = field(repr=False, default_factory=lambda: np.zeros(0))
-    kinds: list[tuple[str, int]] = field(repr=False, default_factory=list)
+    kinds: list[list[tuple[str, int]]] = field(repr=False, default_factory=list)
     centres_t: F64 = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
 
 
@@ -96,6 +96,7 @@ class _Scaled:
         self.n_u = p.n_u
         self.m = A.shape[0]
         self.qp = QpSolver(self.H, self.A, tight=False)
+        self._aff_cache: dict[tuple[int, ...], tuple[F64, F64, F64, F64] | None] = {}
         box = np.vstack([np.eye(n), -np.eye(n)])
         self.box_g = box
         self.box_w = np.ones(2 * n)
@@ -109,6 +110,20 @@ class _Scaled:
 
     def affine(self, active: tuple[int, ...]) -> tuple[F64, F64, F64, F64] | None:
         """(Zt, z0, Lt, l0) with y = Zt t + z0, λ_𝒜 = Lt t + l0, or None if LICQ fails."""
+        if active in self._aff_cache:
+            return self._aff_cache[active]
+        out = self._affine(active)
+        if len(self._aff_cache) > 200_000:
+            self._aff_cache.clear()
+        self._aff_cache[active] = out
+        return out
+
+    def span_coefficients(self, active: tuple[int, ...], j: int) -> F64:
+        """c with A_j ≈ Σ c_k A_k over k in active (least squares)."""
+        coef: F64 = np.linalg.lstsq(self.A[list(active)].T, self.A[j], rcond=None)[0]
+        return coef
+
+    def _affine(self, active: tuple[int, ...]) -> tuple[F64, F64, F64, F64] | None:
         idx = list(active)
         if not idx:
             Zt = -self.Hinv @ self.F
@@ -119,7 +134,10 @@ class _Scaled:
         Aa = self.A[idx]
         HA = self.Hinv @ Aa.T
         M = Aa @ HA
-        if len(idx) > self.H.shape[0] or np.linalg.cond(M) > LICQ_COND:
+        if len(idx) > self.H.shape[0]:
+            return None
+        ev = np.linalg.eigvalsh(M)
+        if ev[0] <= ev[-1] / LICQ_COND:
             return None
         Minv = np.linalg.inv(M)
         Lt = -Minv @ (self.S[idx] + HA.T @ self.F)
@@ -181,6 +199,20 @@ def _facets_by_vertices(g: F64, w: F64, centre: F64) -> tuple[NDArray[np.bool_],
     centres = np.zeros_like(g)
     centres[mask] = (tw.T @ verts) / counts[mask][:, None]
     return mask, centres, verts
+
+
+def _facets_1d(g: F64, w: F64) -> tuple[NDArray[np.bool_], F64, F64]:
+    """One parameter: the region is an interval; its facets are the tightest end rows."""
+    a = g[:, 0]
+    up, dn = np.nonzero(a > 0)[0], np.nonzero(a < 0)[0]
+    hi_j = up[np.argmin(w[up] / a[up])]
+    lo_j = dn[np.argmax(w[dn] / a[dn])]
+    hi, lo = w[hi_j] / a[hi_j], w[lo_j] / a[lo_j]
+    mask = np.zeros(g.shape[0], dtype=bool)
+    mask[[hi_j, lo_j]] = True
+    centres = np.zeros_like(g)
+    centres[hi_j, 0], centres[lo_j, 0] = hi, lo
+    return mask, centres, np.array([[lo], [hi]])
 
 
 def _facets_by_lp(g: F64, w: F64) -> tuple[NDArray[np.bool_], F64]:
@@ -314,6 +346,7 @@ class Explorer:
         self.regions: list[Region] = []
         self.by_active: dict[tuple[int, ...], int] = {}
         self.rejected: set[tuple[int, ...]] = set()
+        self.boundary: set[tuple[float, ...]] = set()  # hyperplanes proven to bound K
         self.index = _Index(self.s.n)
         self.queue: deque[int] = deque()
         show = sys.stderr.isatty() if progress is None else progress
@@ -328,12 +361,13 @@ class Explorer:
             "licq_failures": 0,
             "coverage_seeds": 0,
             "unresolved_points": 0,
+            "steps_unresolved": 0,
         }
 
     # -- active-set identification at a point ---------------------------------------
-    def active_at(self, t: F64) -> tuple[int, ...] | None | str:
+    def active_at(self, t: F64) -> tuple[int, ...] | str | None:
         """Optimal active set at t (tuple), "infeasible", or None if unresolved."""
-        status, y, lam, slack = self.s.solve(t)
+        status, _y, lam, slack = self.s.solve(t)
         if status == "infeasible":
             return "infeasible"
         if status != "optimal":
@@ -388,7 +422,7 @@ class Explorer:
             self.rejected.add(act)
             return None
         centre, radius = ball
-        res = _facets_by_vertices(g, w, centre)
+        res = _facets_1d(g, w) if self.s.n == 1 else _facets_by_vertices(g, w, centre)
         verts: F64 | None
         if res is None:
             self.stats["qhull_fallbacks"] += 1
@@ -396,17 +430,22 @@ class Explorer:
             verts = None
         else:
             mask, fcent, verts = res
-        # drop coincident facets (same hyperplane twice): keep the first
-        seen: set[tuple[float, ...]] = set()
+        # merge coincident facets (same hyperplane from several rows): keep one, remember
+        # every row on it (the neighbour across changes all of them)
+        first: dict[tuple[float, ...], int] = {}
+        merged: dict[int, list[tuple[str, int]]] = {}
         for j in np.nonzero(mask)[0]:
             key = tuple(np.round(np.append(g[j], w[j]), 9).tolist())
-            if key in seen:
+            if key in first:
                 mask[j] = False
-            seen.add(key)
+                merged[first[key]].append(kinds[j])
+            else:
+                first[key] = int(j)
+                merged[int(j)] = [kinds[j]]
+        fk = [merged[int(j)] for j in np.nonzero(mask)[0]]
         g, w, fcent = g[mask], w[mask], fcent[mask]
-        kinds = [k for k, kp in zip(kinds, mask, strict=True) if kp]
         region = self._physical(act, aff, g, w, verts, centre, radius)
-        region.g_t, region.w_t, region.kinds, region.centres_t = g, w, kinds, fcent
+        region.g_t, region.w_t, region.kinds, region.centres_t = g, w, fk, fcent
         idx = len(self.regions)
         self.regions.append(region)
         self.by_active[act] = idx
@@ -462,12 +501,11 @@ class Explorer:
                     return True
                 if act in self.by_active:
                     return False
-        self.stats["unresolved_points"] += 1
         return False
 
     def _step(self, region: Region, j: int) -> None:
-        kind, idx = region.kinds[j]
-        if kind == "b":
+        on_facet = region.kinds[j]
+        if any(kind == "b" for kind, _ in on_facet):
             return
         self.stats["facet_steps"] += 1
         gj = region.g_t[j]
@@ -476,30 +514,69 @@ class Explorer:
             t_cross = np.clip(t_cross, -1.0, 1.0)
             if gj @ t_cross - region.w_t[j] <= 0:
                 return  # the facet meets the box there; nothing lies across inside it
+        hkey = tuple(np.round(np.append(gj, region.w_t[j]), 8).tolist())
+        if hkey in self.boundary:
+            self.stats["boundary_facets"] += 1
+            return
         act = region.active
-        guess = (
-            tuple(sorted(set(act) | {idx})) if kind == "p" else tuple(i for i in act if i != idx)
-        )
-        known = self.by_active.get(guess)
-        if known is not None and self._inside(known, t_cross):
-            return
-        if known is None and guess not in self.rejected:
-            centre_ok = self._holds(guess, region.centres_t[j], tol=1e-8)
-            if (centre_ok or self._holds(guess, t_cross)) and self.add_region(guess) is not None:
-                self.stats["steps_by_neighbour"] += 1
-                if self._inside(self.by_active[guess], t_cross):
-                    return
-        hit = int(self.index.locate(t_cross[None, :])[0])
-        if hit >= 0:
-            return
+        adds = {i for kind, i in on_facet if kind == "p"}
+        drops = {i for kind, i in on_facet if kind == "d"}
+        guess = tuple(sorted((set(act) - drops) | adds))
+        guesses = [guess]
+        if len(adds) == 1 and act and self.s.affine(guess) is None:
+            # LICQ fails for 𝒜 ∪ {j}: A_j is in the span of the active rows (e.g. parallel to
+            # one); the neighbour exchanges j for a row of that combination
+            (jj,) = adds
+            coef = self.s.span_coefficients(act, jj)
+            guesses += [
+                tuple(sorted((set(act) - {k}) | {jj}))
+                for k, ck in zip(act, coef, strict=True)
+                if abs(ck) > 1e-9
+            ]
+        for k, cand in enumerate(guesses):
+            if self._try_neighbour(cand, region.centres_t[j] if k == 0 else None, t_cross):
+                return
+        # fallback: Clarabel at the point across, its optimal active set
         self.stats["steps_by_qp"] += 1
         found = self.active_at(t_cross)
         if found == "infeasible":
             self.stats["boundary_facets"] += 1
+            self.boundary.add(hkey)
             return
-        if not self.seed_at(t_cross):
-            if int(self.index.locate(t_cross[None, :])[0]) < 0:
-                self.stats["unresolved_points"] += 1
+        if isinstance(found, tuple):
+            r = self.by_active.get(found)
+            if r is None:
+                r = self.add_region(found)
+            if r is not None and self._inside(r, t_cross):
+                return
+        t_far = np.clip(t_cross + 10 * STEP * gj, -1.0, 1.0)
+        found = self.active_at(t_far)
+        if isinstance(found, tuple) and (
+            found in self.by_active or self.add_region(found) is not None
+        ):
+            return
+        if found != "infeasible":
+            # t_cross is on a lower-dimensional piece (dropped) or already covered by another
+            # region; a hole left here would be found by the sampling certificate
+            self.stats["steps_unresolved"] += 1
+
+    def _try_neighbour(self, cand: tuple[int, ...], centre: F64 | None, t_cross: F64) -> bool:
+        """True if the region of cand holds t_cross (adding it if new)."""
+        known = self.by_active.get(cand)
+        if known is not None:
+            return self._inside(known, t_cross)
+        if cand in self.rejected:
+            return False
+        if not (
+            self._holds(cand, t_cross)
+            or (centre is not None and self._holds(cand, centre, tol=1e-8))
+        ):
+            return False
+        r = self.add_region(cand)
+        if r is None:
+            return False
+        self.stats["steps_by_neighbour"] += 1
+        return self._inside(r, t_cross)
 
     def _inside(self, r: int, t: F64) -> bool:
         reg = self.regions[r]
@@ -550,6 +627,8 @@ class Explorer:
                     new += 1
                     self.stats["coverage_seeds"] += 1
                     self.drain()
+                elif int(self.index.locate(t[None, :])[0]) < 0:
+                    self.stats["unresolved_points"] += 1
             if new == 0 or rounds >= 20:
                 break
         if not self.regions:

@@ -220,9 +220,9 @@ def build_problem(cfg: Config, axis: str) -> MpQp:
             eth = pth + mpc.c_v * t_s * vth + mpc.c_u * 0.5 * t_s * t_s * uth
             ex.bound(f"{label}[k={k}]", lim, ez, eth)
 
-    A, b, S, labels = _clean_rows(ex.rows, np.array(x_max + [cue.reference_limit]))
+    A, b, S, labels = _clean_rows(ex.rows, np.array([*x_max, cue.reference_limit]))
     H = 0.5 * (ex.H + ex.H.T)
-    theta_max = np.array(x_max + [cue.reference_limit], dtype=np.float64)
+    theta_max = np.array([*x_max, cue.reference_limit], dtype=np.float64)
     return MpQp(
         H=np.ascontiguousarray(H),
         F=np.ascontiguousarray(ex.F),
@@ -271,5 +271,5 @@ def _clean_rows(
     kept = list(best.values())
     A = np.ascontiguousarray(np.array([r[0] for r in kept], dtype=np.float64))
     S = np.ascontiguousarray(np.array([r[1] for r in kept], dtype=np.float64))
-    b = np.array([r[2] for r in kept], dtype=np.float64)
-    return A, b, S, [r[3] for r in kept]
+    rhs = np.array([r[2] for r in kept], dtype=np.float64)
+    return A, rhs, S, [r[3] for r in kept]

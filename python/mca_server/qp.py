@@ -110,11 +110,20 @@ class LpCounter:
     lps = 0
 
 
+_ZERO: dict[int, sp.csc_matrix] = {}
+
+
+def _zero_csc(n: int) -> sp.csc_matrix:
+    if n not in _ZERO:
+        _ZERO[n] = sp.csc_matrix((n, n))
+    return _ZERO[n]
+
+
 def solve_lp(c: F64, A: F64, b: F64) -> LpResult:
     """``min cᵀx s.t. A x ≤ b`` with Clarabel."""
     LpCounter.lps += 1
     n = int(c.shape[0])
-    P = sp.csc_matrix((n, n))
+    P = _zero_csc(n)
     solver = clarabel.DefaultSolver(
         P,
         np.ascontiguousarray(c, dtype=np.float64),
@@ -146,3 +155,68 @@ def chebyshev_ball(G: F64, w: F64, r_max: float = 1.0) -> tuple[F64, float] | No
     if res.status != "optimal":
         return None
     return res.x[:n], float(res.x[n])
+
+
+def polish(H: F64, q: F64, A: F64, b: F64, res: QpResult, tol: float = 1e-9) -> QpResult | None:
+    """Exact optimum from an interior-point solution: guess the active rows from Clarabel's
+    multipliers and slacks, solve the equality-constrained KKT system and certify it (primal
+    feasible, multipliers ≥ 0 by NNLS, stationarity). None if no guess is certified.
+
+    Interior-point solutions converge slowly near weakly active constraints (errors of 1e-5
+    at tolerance 1e-10 were seen); the KKT certificate makes the comparison exact."""
+    lam, s = res.multipliers, res.slack
+    scale = 1.0 + float(np.max(np.abs(b)))
+    guesses = [np.nonzero(lam > s)[0]]
+    for thr in (1e-8, 1e-6, 1e-4):
+        guesses.append(np.nonzero(s < thr * scale)[0])
+    tried: set[tuple[int, ...]] = set()
+    for act in guesses:
+        key = tuple(int(i) for i in act)
+        if key in tried:
+            continue
+        tried.add(key)
+        out = kkt_certify(H, q, A, b, act, tol)
+        if out is not None:
+            return out
+    return None
+
+
+def kkt_certify(
+    H: F64, q: F64, A: F64, b: F64, act: NDArray[np.int64], tol: float = 1e-9
+) -> QpResult | None:
+    """The optimum if the rows ``act`` are an optimal active set (KKT verified), else None."""
+    from scipy.optimize import nnls
+
+    n = H.shape[0]
+    k = act.shape[0]
+    kkt = np.zeros((n + k, n + k))
+    kkt[:n, :n] = H
+    kkt[:n, n:] = A[act].T
+    kkt[n:, :n] = A[act]
+    rhs = np.concatenate([-q, b[act]])
+    try:
+        sol = np.linalg.solve(kkt, rhs)
+        regular = bool(np.all(np.isfinite(sol)))
+    except np.linalg.LinAlgError:
+        regular = False
+    if not regular:  # dependent active rows (LICQ fails): z is still unique
+        sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+    x = sol[:n]
+    scale = 1.0 + float(np.max(np.abs(b)))
+    slack = b - A @ x
+    eq_err = float(np.max(np.abs(slack[act]))) if k else 0.0
+    if np.min(slack) < -tol * scale or eq_err > tol * scale:
+        return None
+    grad = H @ x + q
+    lam = np.zeros(A.shape[0])
+    if k and regular and np.all(sol[n:] >= -tol):
+        lam[act] = np.maximum(sol[n:], 0.0)
+        resid = float(np.linalg.norm(grad + A[act].T @ lam[act]))
+    elif k:
+        lam_a, resid = nnls(A[act].T, -grad)
+        lam[act] = lam_a
+    else:
+        resid = float(np.linalg.norm(grad))
+    if resid > tol * (1.0 + float(np.linalg.norm(q))):
+        return None
+    return QpResult("optimal", x, lam, slack, "polished")

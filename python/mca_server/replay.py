@@ -146,6 +146,12 @@ def audit(d: Decoded) -> dict[str, Any]:
         "compute_us": _pct(ticks["compute_us"]),
         "latency_us": _pct(lat_ns.astype(np.float64), 1e-3),
         "latency_samples": int(lat_ns.size),
+        # the part of the latency after the tick starts (compute + hand-over + publish);
+        # the rest is the wait for the next tick of the 1 ms grid (0..1 period)
+        "tick_to_publish_us": _pct(
+            (ticks["publish_ns"][pos[found]] - ticks["start_ns"][pos[found]]).astype(np.float64),
+            1e-3,
+        ),
         "period_jitter_us": {
             k: v for k, v in _pct(jitter_ns, 1e-3).items() if k in ("p50", "p99", "max")
         },
@@ -241,6 +247,10 @@ def determinism(d: Decoded, table_path: Path, rate_hz: float) -> dict[str, Any]:
         again = rerun(d, table_path, rate_hz)
     except LogError as exc:
         return {"deterministic": None, "why": str(exc)}
+    from mca_server.service import core_hash
+
+    logged_core = d.log.metadata.get("config", {}).get("core_sha256", "")
+    same_core = None if not logged_core else logged_core == core_hash()
     idx = logged["tick"].astype(np.int64) - first
     ok_idx = idx < len(again)
     a, b = again[idx[ok_idx]], logged["row"][ok_idx]
@@ -248,7 +258,8 @@ def determinism(d: Decoded, table_path: Path, rate_hz: float) -> dict[str, Any]:
     mismatched = int(np.sum(~same))
     first_bad = int(logged["tick"][ok_idx][~same][0]) if mismatched else None
     return {"deterministic": mismatched == 0, "mismatched_ticks": mismatched,
-            "first_mismatch_tick": first_bad, "compared_ticks": int(np.sum(ok_idx))}  # fmt: skip
+            "first_mismatch_tick": first_bad, "compared_ticks": int(np.sum(ok_idx)),
+            "same_core_build": same_core}  # fmt: skip
 
 
 def recue(d: Decoded, table_path: Path, rate_hz: float) -> dict[str, Any]:

@@ -147,11 +147,12 @@ def _workspace_png(label: str, cfg: Config, sims: dict[str, FloatArray]) -> byte
 def drive_job(cfg: Config, label: str, drive: FloatArray, algorithms: Sequence[str]) -> DriveResult:
     """Pure: simulate every algorithm on one drive, its metrics and its two figures."""
     t0 = time.perf_counter()
-    sims = {a: evaluate.simulate(cfg, drive, a) for a in algorithms}
+    sims: dict[str, FloatArray] = {}
     rows = []
-    for a, sim in sims.items():
+    for a in algorithms:
+        sims[a], measured = evaluate.measure(cfg, drive, a)
         row: dict[str, object] = {"config": cfg.source, "drive": label, "algorithm": a}
-        row.update(metrics.flatten(metrics.evaluate(drive, sim, cfg)))
+        row.update(measured)
         rows.append(row)
     t = next(iter(sims.values()))[:, 0]
     veh = metrics.resample_vehicle(drive, t)
@@ -354,6 +355,10 @@ _DRIVE_METRICS = (
     ("sway", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "pos_use", "vel_use",
               "tilt_use", "tilt_rate_use", "bound_pos", "bound_vel", "bound_acc", "bound_tilt",
               "bound_tilt_rate", "bound_tilt_acc")),
+    ("surge", tuple(f"core_bound_{b}" for b in metrics.BOUND_NAMES[1:])
+              + tuple(f"core_tilt_bound_{b}" for b in metrics.BOUND_NAMES[1:])),
+    ("sway", tuple(f"core_bound_{b}" for b in metrics.BOUND_NAMES[1:])
+             + tuple(f"core_tilt_bound_{b}" for b in metrics.BOUND_NAMES[1:])),
     ("heave", ("rmse", "rmse_perceived", "corr", "pos_use", "vel_use")),
     ("yaw", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "tilt_use",
              "tilt_rate_use")),

@@ -86,6 +86,30 @@ def check_table_matches(cfg: Config, table_path: Path) -> None:
         )
 
 
+def cached_table_for(cfg: Config) -> Path:
+    """The cached table of ``cfg``: one build serves every rig, because the core does not
+    use the ``service`` and ``engine`` sections (they are reset to the defaults here)."""
+    import dataclasses
+
+    from mca_server import config as config_mod
+    from mca_server.build import cached_table_path
+
+    base = config_mod.default()
+    return cached_table_path(
+        dataclasses.replace(cfg, service=base.service, engine=base.engine), progress=True
+    )
+
+
+def core_hash() -> str:
+    """SHA-256 of the native core library: a replay with another build of the core may
+    legitimately differ, and the audit says so."""
+    import hashlib
+
+    from mca_server import _core as core
+
+    return hashlib.sha256(Path(core.__file__ or "").read_bytes()).hexdigest()
+
+
 def table_hash(path: str | Path) -> str:
     """SHA-256 of the table file (hex)."""
     import hashlib
@@ -138,6 +162,10 @@ class Server:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         return Path(self.cfg.service.log_dir) / f"mca-{self.cfg.service.rig}-{stamp}.mcap"
 
+    @property
+    def commands_published(self) -> int:
+        return self._cmd_seq
+
     # ---- lifecycle ---------------------------------------------------------------------
 
     def config_document(self) -> dict[str, Any]:
@@ -174,6 +202,7 @@ class Server:
                     "rig": self.cfg.service.rig,
                     "prefix": self.cfg.service.prefix,
                     "tick_rate_hz": repr(self.cfg.engine.tick_rate_hz),
+                    "core_sha256": core_hash(),
                 }
             },
             attachments=attachments,

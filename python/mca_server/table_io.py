@@ -190,6 +190,12 @@ def normalised(axis: AxisTable) -> AxisTable:
 
 def _axis_meta(axis: AxisTable, arrays: dict[str, Any]) -> dict[str, Any]:
     depth, max_tests = tree_stats(axis)
+    claimed = (axis.extra.get("tree_depth", depth), axis.extra.get("max_tests", max_tests))
+    if claimed != (depth, max_tests):
+        raise TableError(
+            f"axis '{axis.name}': the builder reports tree_depth / max_tests = {claimed[0]} / "
+            f"{claimed[1]}, the arrays give {depth} / {max_tests}"
+        )
     meta: dict[str, Any] = {k: getattr(axis, k) for k in _AXIS_FIELDS}
     meta.update(counts_of(axis))
     meta["tree_depth"], meta["max_tests"] = depth, max_tests

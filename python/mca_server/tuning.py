@@ -27,9 +27,11 @@ from mca_server.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
 
+#: The default sweep: the braking time T (table and online law), the braking deceleration
+#: u_thd of table 2 (online law only) and the tilt-rate weight, on surge and sway together.
 DEFAULT_GRID: dict[str, list[float]] = {
-    "cueing.xy.braking_time_s": [1.0, 1.5, 2.5],
-    "cueing.xy.weights.position": [0.005, 0.02],
+    "cueing.xy.braking_time_s": [0.8, 1.5],
+    "cueing.xy.braking_decel": [0.5, 3.0],
     "cueing.xy.weights.tilt_rate": [0.1, 0.5],
 }
 

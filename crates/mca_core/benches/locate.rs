@@ -6,9 +6,11 @@
 //! Without `MCA_BENCH_TABLE` a synthetic table is used (a 5-parameter partition of 4096
 //! regions and a 3-parameter one of 512, built by the test writer). Printed per axis:
 //! - exact, noise-free work: hyperplane tests per query (mean, max) and the table's bound;
-//! - our own timing loop (seeded uniform θ in the box): ns per call, mean / p50 / p99 /
-//!   p99.9 / max, timed call by call with `Instant` (the timer's own cost is printed and
-//!   included), and the mean of batches of 64 calls (timer cost amortised);
+//! - our own timing loop: ns per call, mean / p50 / p99 / p99.9 / max, timed call by call
+//!   with `Instant` (the timer's own cost is printed and included), and the mean of batches
+//!   of 64 calls (timer cost amortised); for seeded θ uniform in the box (every query a
+//!   cold path: the worst case for caches and branch prediction) and for a seeded random
+//!   walk (consecutive θ close, as at 1 kHz in a drive);
 //! - the ratios sequential / tree and Clarabel / tree;
 //! - then criterion's means for the same three functions.
 
@@ -37,7 +39,7 @@ fn main() {
     let mut sets = Vec::new();
     for ax in &axes {
         let points = random_points(ax, POINTS, 0x5EED ^ ax.n_regions() as u64);
-        report_axis(ax, &points);
+        report_axis(ax, &points, source.starts_with("synthetic"));
         sets.push(points);
     }
     let mut c = Criterion::default()
@@ -62,14 +64,36 @@ fn load_table() -> (Table, String) {
             n_theta,
             n_u,
             depth,
-            p_coarse: 0.05,
+            p_coarse: 0.0,
             gap: 0.0,
             seed,
         })
     };
     let bytes = writer::encode(&[synth(5, 2, 11, 1), synth(3, 1, 8, 2)]);
     let table = Table::from_bytes(&bytes).expect("synthetic table is valid");
-    (table, "synthetic (set MCA_BENCH_TABLE for a built table)".into())
+    (
+        table,
+        "synthetic (set MCA_BENCH_TABLE for a built table)".into(),
+    )
+}
+
+/// A seeded random walk in the box: each call moves every parameter by up to ±0.5 % of
+/// its range (θ of consecutive 1 ms ticks is close, as in a drive), clamped to the box.
+fn random_walk(ax: &AxisTable, count: usize, seed: u64) -> Vec<f64> {
+    let mut rng = writer::Rng(seed);
+    let n = ax.n_theta;
+    let mut theta: Vec<f64> = (0..n)
+        .map(|i| 0.5 * (ax.theta_min[i] + ax.theta_max[i]))
+        .collect();
+    let mut out = Vec::with_capacity(count * n);
+    for _ in 0..count {
+        for (i, t) in theta.iter_mut().enumerate() {
+            let step = 0.005 * (ax.theta_max[i] - ax.theta_min[i]);
+            *t = (*t + rng.uniform(-step, step)).clamp(ax.theta_min[i], ax.theta_max[i]);
+        }
+        out.extend_from_slice(&theta);
+    }
+    out
 }
 
 /// Seeded θ uniform in the axis's box.
@@ -136,7 +160,7 @@ fn print_stats(what: &str, s: &Stats) {
     );
 }
 
-fn report_axis(ax: &AxisTable, points: &[f64]) {
+fn report_axis(ax: &AxisTable, points: &[f64], synthetic: bool) {
     let n = ax.n_theta;
     let count = points.len() / n;
     let theta = |i: usize| &points[(i % count) * n..(i % count + 1) * n];
@@ -183,7 +207,10 @@ fn report_axis(ax: &AxisTable, points: &[f64]) {
     let overhead = stats(time_each(100_000, |_| {
         black_box(());
     }));
-    println!("  timer cost (empty call timed)    p50 {:.1} ns", overhead.p50);
+    println!(
+        "  timer cost (empty call timed)    p50 {:.1} ns",
+        overhead.p50
+    );
     let mut u = vec![0.0; ax.n_u];
     let calls = 10 * count;
     // Warm the caches and the branch predictors the same way for all.
@@ -198,7 +225,27 @@ fn report_axis(ax: &AxisTable, points: &[f64]) {
     }));
     print_stats("tree locate+law, ns/call", &tree_each);
     print_stats(&format!("tree locate+law, batch {BATCH} mean"), &tree_batch);
-    let seq_calls = calls.min(20_000_000 / ax.n_regions().max(1)).max(BATCH * 10);
+    let walk = random_walk(ax, count, 0x3A1C);
+    let step = |i: usize| &walk[(i % count) * n..(i % count + 1) * n];
+    let walk_tests = (0..count)
+        .map(|i| f64::from(ax.locate(step(i)).tests))
+        .sum::<f64>()
+        / count as f64;
+    let walk_each = stats(time_each(calls, |i| {
+        black_box(ax.evaluate_into(black_box(step(i)), &mut u));
+    }));
+    let walk_batch = stats(time_batches(calls, |i| {
+        black_box(ax.evaluate_into(black_box(step(i)), &mut u));
+    }));
+    println!("  random walk: hyperplane tests per query mean {walk_tests:.2}");
+    print_stats("walk: tree locate+law, ns/call", &walk_each);
+    print_stats(
+        &format!("walk: tree locate+law, batch {BATCH}"),
+        &walk_batch,
+    );
+    let seq_calls = calls
+        .min(20_000_000 / ax.n_regions().max(1))
+        .max(BATCH * 10);
     let seq_each = stats(time_each(seq_calls, |i| {
         let loc = ax.locate_sequential(black_box(theta(i)));
         ax.law_into(loc.region as usize, theta(i), &mut u);
@@ -225,9 +272,13 @@ fn report_axis(ax: &AxisTable, points: &[f64]) {
         black_box(qp.solve(black_box(theta(i))));
     }));
     print_stats("Clarabel online QP (warm data), ns", &qp_each);
-    println!(
-        "  check: Clarabel first move vs table law at {solved} feasible points: max |du| = {max_du:.2e}"
-    );
+    if synthetic {
+        println!("  check: skipped (the synthetic laws are random, not the QP's solution)");
+    } else {
+        println!(
+            "  check: Clarabel first move vs table law at {solved} feasible points: max |du| = {max_du:.2e}"
+        );
+    }
     println!(
         "  ratio of means: sequential / tree = {:.1}x, Clarabel / tree = {:.0}x (tree mean {:.1} ns, batch mean {:.1} ns)",
         seq_each.mean / tree_each.mean,

@@ -126,8 +126,7 @@ impl Axis {
         }
     }
 
-    /// Decide this tick's accelerations; returns (lin acc, tilt acc, lin bound, tilt bound,
-    /// location).
+    /// This tick's clamped accelerations, the bounds that set them and the table location.
     fn control(&mut self, mode: Mode, reference: f64, park: f64, dt_s: f64) -> AxisTick {
         let (lin_law, tilt_law, loc) = match mode {
             Mode::Cue(alpha) => match self.drive {

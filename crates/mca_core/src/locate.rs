@@ -130,9 +130,23 @@ impl AxisTable {
             return NON_FINITE;
         }
         with_theta!(theta, |t| {
-            let loc = self.locate_with(t);
-            self.law_with(t, loc.region as usize, u_out);
-            loc
+            let (leaf, descent_tests) = self.descend(t);
+            let candidates = self.leaf_candidates(leaf);
+            // The first candidate is usually the answer: evaluate its law before testing
+            // its facets, so that the law's memory loads overlap the tests (the result is
+            // the same; it is recomputed when another region is found).
+            let first = candidates[0] as usize;
+            self.law_with(t, first, u_out);
+            let mut tests = descent_tests;
+            let (region, inside) = self.scan(t, candidates.iter().copied(), &mut tests);
+            if region as usize != first {
+                self.law_with(t, region as usize, u_out);
+            }
+            Location {
+                region,
+                inside,
+                tests,
+            }
         })
     }
 
@@ -172,36 +186,51 @@ impl AxisTable {
 
     #[inline(always)]
     fn locate_with<T: Theta>(&self, t: &T) -> Location {
-        let n = self.n_theta;
-        let w = n + 1;
-        let mut tests = 0u32;
-        // Step 2: the tree. Children were checked to be in range and acyclic at load, so
-        // the loop ends at a leaf after at most `tree_depth` tests.
-        let leaf = if self.tree_children.is_empty() {
-            0
-        } else {
-            let mut k = 0usize;
-            loop {
-                let row = &self.tree_hyperplanes[k * w..k * w + w];
-                tests += 1;
-                let go_left = t.dot(row) <= row[n];
-                let child = self.tree_children[2 * k + usize::from(!go_left)];
-                if child < 0 {
-                    break (!child) as usize; // leaf code −j−1 → j
-                }
-                k = child as usize;
-            }
-        };
-        // Steps 3–4: the leaf's candidates in stored order.
-        let lo = self.leaf_offsets[leaf] as usize;
-        let hi = self.leaf_offsets[leaf + 1] as usize;
-        let candidates = self.leaf_regions[lo..hi].iter().copied();
+        let (leaf, mut tests) = self.descend(t);
+        let candidates = self.leaf_candidates(leaf).iter().copied();
         let (region, inside) = self.scan(t, candidates, &mut tests);
         Location {
             region,
             inside,
             tests,
         }
+    }
+
+    /// Step 2: descend the tree from node 0 to a leaf; (leaf, hyperplane tests done).
+    #[inline(always)]
+    fn descend<T: Theta>(&self, t: &T) -> (usize, u32) {
+        let n = self.n_theta;
+        let w = n + 1;
+        if self.tree_children.is_empty() {
+            return (0, 0);
+        }
+        // Children were checked to be in range and acyclic at load, so the loop ends at a
+        // leaf after at most `tree_depth` tests. A branch (not a select) on the test lets
+        // the CPU run ahead on the predicted side: for slowly moving θ, as in a drive, the
+        // path repeats and the descent costs little more than its loads.
+        let mut tests = 0u32;
+        let mut k = 0usize;
+        loop {
+            let row = &self.tree_hyperplanes[k * w..k * w + w];
+            tests += 1;
+            let child = if t.dot(row) <= row[n] {
+                self.tree_children[2 * k]
+            } else {
+                self.tree_children[2 * k + 1]
+            };
+            if child < 0 {
+                return ((!child) as usize, tests); // leaf code −j−1 → j
+            }
+            k = child as usize;
+        }
+    }
+
+    /// Candidate regions of a leaf, in stored order (never empty: checked at load).
+    #[inline(always)]
+    fn leaf_candidates(&self, leaf: usize) -> &[u32] {
+        let lo = self.leaf_offsets[leaf] as usize;
+        let hi = self.leaf_offsets[leaf + 1] as usize;
+        &self.leaf_regions[lo..hi]
     }
 
     /// The first region of `regions` containing θ, else the first with the least worst

@@ -15,6 +15,14 @@ use pyo3::types::PyDict;
 use crate::errors::{input, to_py};
 use crate::{names, rows, table};
 
+/// "accepted" or the rejection reason.
+fn verdict_name(v: InputVerdict) -> &'static str {
+    match names::verdict(v) {
+        (_, Some(reason)) => reason,
+        (accepted, None) => accepted,
+    }
+}
+
 /// Parse `[seq, t, ax, ay, az, p, q, r]` into a sample.
 pub fn sample_from(values: &[f64]) -> PyResult<VehicleSample> {
     let [seq, t_s, ax, ay, az, p, q, r] = values else {
@@ -114,6 +122,14 @@ impl PyCueing {
         Ok(PyArray1::from_slice(py, &self.command.row))
     }
 
+    /// Hand over one sample without ticking (as the engine does when several samples
+    /// arrive within one tick); returns the verdict: "accepted" or the rejection reason.
+    fn push(&mut self, sample: Vec<f64>) -> PyResult<&'static str> {
+        let verdict = self.cueing.push_input(&sample_from(&sample)?);
+        self.last_verdict = Some(verdict);
+        Ok(verdict_name(verdict))
+    }
+
     /// Cue a whole drive `(n, 7)` `[t, ax, ay, az, p, q, r]` at any rate → `(m, 19)` at the
     /// tick rate. A fresh offline run (independent of `step`); GIL released.
     fn run<'py>(
@@ -163,10 +179,7 @@ impl PyCueing {
     /// Verdict on the sample of the last `step`: None (no sample), "accepted" or the reason.
     #[getter]
     fn last_verdict(&self) -> Option<&'static str> {
-        self.last_verdict.map(|v| match names::verdict(v) {
-            (_, Some(reason)) => reason,
-            (accepted, None) => accepted,
-        })
+        self.last_verdict.map(verdict_name)
     }
 
     /// Diagnostics of the last `step` as a `TICK_COLUMNS` row (timing columns are 0).

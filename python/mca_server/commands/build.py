@@ -64,7 +64,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _stats(table: AxisTable, seconds: float) -> str:
     depth, max_tests = tree_stats(table)
-    verified = table.extra.get("verification", "passed")
+    ex = table.extra
+    verified = "passed"  # build_axis raises BuildError otherwise
+    if "verify_points" in ex:
+        verified += (
+            f" ({ex['verify_points']} points, {ex.get('verify_feasible', '?')} feasible, "
+            f"max error {float(ex.get('verify_max_error', float('nan'))):.1e})"
+        )
     return (
         f"  {table.name:<6} {table.model}: {table.n_regions} regions, "
         f"{int(table.facets.shape[0])} facets, tree depth {depth}, "

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from mca_server import config as config_mod
-from mca_server.service import Server, ServerOptions, serve
+from mca_server.service import Server, ServerOptions, cached_table_for, serve
 
 HELP = "run the real-time cueing server (Zenoh in/out, MCAP log)"
 
@@ -27,12 +27,7 @@ def run(args: argparse.Namespace) -> int:
     from mca_server.zenoh_config import listen_config
 
     cfg = config_mod.resolve(args.config)
-    if args.table:
-        table = Path(args.table)
-    else:
-        from mca_server.build import cached_table_path
-
-        table = cached_table_path(cfg, progress=True)
+    table = Path(args.table) if args.table else cached_table_for(cfg)
     zconf = listen_config(args.listen) if args.listen and not cfg.service.zenoh_config else None
     options = ServerOptions(table_path=table, log_path=Path(args.log) if args.log else None,
                             zenoh_config=zconf)  # fmt: skip
@@ -44,5 +39,6 @@ def run(args: argparse.Namespace) -> int:
             Path(args.ready_file).write_text(json.dumps(server.config_document()))
 
     server = serve(cfg, options, ready=ready)
-    print(f"mca serve: stopped; {server._cmd_seq} commands published, log {server.log_path}")
+    print(f"mca serve: stopped; {server.commands_published} commands published, "
+          f"log {server.log_path}")  # fmt: skip
     return 0

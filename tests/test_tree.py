@@ -1,0 +1,136 @@
+"""Point-location tree: the same region as a linear scan; flat arrays as docs/table-format.md."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mca_server import config
+from mca_server.axis_table import INSIDE_TOL
+from mca_server.builder import build_axis
+from mca_server.mpqp import solve_mpqp
+from mca_server.problem import build_problem
+from mca_server.tree import build_tree
+
+
+@pytest.fixture(scope="module")
+def yaw_table():
+    return build_axis(config.default(), "yaw", verify_points=500, seed=0)
+
+
+def _scan(table, theta):
+    """Linear scan over every region (reference for the tree)."""
+    n = table.n_theta
+    hits = []
+    for r in range(table.n_regions):
+        rows = table.region_facets(r)
+        if np.max(rows[:, :n] @ theta - rows[:, n]) <= INSIDE_TOL:
+            hits.append(r)
+    return hits
+
+
+def test_arrays_follow_the_table_format(yaw_table):
+    t = yaw_table
+    n = t.n_theta
+    assert t.tree_hyperplanes.dtype == np.float64 and t.tree_hyperplanes.shape[1] == n + 1
+    assert t.tree_children.dtype == np.int32 and t.tree_children.shape[1] == 2
+    assert t.leaf_offsets.dtype == np.uint32 and t.leaf_regions.dtype == np.uint32
+    n_nodes = t.tree_hyperplanes.shape[0]
+    n_leaves = t.leaf_offsets.shape[0] - 1
+    assert n_leaves == n_nodes + 1  # a full binary tree
+    assert np.all(np.diff(t.leaf_offsets.astype(np.int64)) > 0)  # every leaf non-empty
+    assert t.leaf_offsets[-1] == t.leaf_regions.shape[0]
+    assert t.leaf_regions.max() < t.n_regions
+    kids = t.tree_children
+    assert np.all(kids[kids >= 0] < n_nodes) and np.all(-kids[kids < 0] - 1 < n_leaves)
+    for arr in (t.tree_hyperplanes, t.tree_children, t.leaf_offsets, t.leaf_regions):
+        assert arr.flags["C_CONTIGUOUS"]
+    assert t.extra["tree_depth"] >= 1 and t.extra["max_tests"] >= t.extra["tree_depth"]
+    assert t.extra["n_nodes"] == n_nodes
+
+
+def test_tree_finds_the_region_of_a_linear_scan(yaw_table):
+    t = yaw_table
+    rng = np.random.default_rng(5)
+    checked = 0
+    for theta in rng.uniform(t.theta_min, t.theta_max, (3000, t.n_theta)):
+        hits = _scan(t, theta)
+        region, inside = t.locate(theta)
+        if hits:
+            checked += 1
+            assert inside and region in hits, f"θ={theta}"
+        else:
+            assert not inside  # outside the feasible set: fallback region, inside = False
+            assert 0 <= region < t.n_regions
+    assert checked > 2500
+
+
+def test_max_tests_is_a_work_bound(yaw_table):
+    t = yaw_table
+    n_facets = np.diff(t.region_facet_offsets.astype(np.int64))
+    # depth of each leaf by walking the tree
+    depth = {}
+    stack = [(0, 0)]
+    while stack:
+        node, d = stack.pop()
+        for child in t.tree_children[node]:
+            if child < 0:
+                depth[int(-child - 1)] = d + 1
+            else:
+                stack.append((int(child), d + 1))
+    worst = max(
+        depth[j] + int(n_facets[t.leaf_regions[t.leaf_offsets[j] : t.leaf_offsets[j + 1]]].sum())
+        for j in depth
+    )
+    assert worst == t.extra["max_tests"]
+    assert max(depth.values()) == t.extra["tree_depth"]
+
+
+def test_single_region_has_no_nodes():
+    facets = [np.array([[1.0, 1.0], [-1.0, 1.0]])]
+    tree = build_tree(facets, [np.array([[-1.0], [1.0]])])
+    assert tree.n_nodes == 0 and tree.n_leaves == 1
+    assert tree.leaf_regions.tolist() == [0]
+
+
+def test_regions_without_vertices_go_to_both_sides():
+    # two intervals [-1, 0] and [0, 1]; the second has no vertex list (qhull fallback)
+    facets = [np.array([[1.0, 0.0], [-1.0, 1.0]]), np.array([[1.0, 1.0], [-1.0, 0.0]])]
+    tree = build_tree(facets, [np.array([[-1.0], [0.0]]), None])
+    leaves = [
+        tree.leaf_regions[tree.leaf_offsets[j] : tree.leaf_offsets[j + 1]].tolist()
+        for j in range(tree.n_leaves)
+    ]
+    assert all(1 in leaf for leaf in leaves)
+
+
+def test_two_dof_tree_matches_scan():
+    text = (
+        config.default_text()
+        .replace("horizon = 5", "horizon = 3")
+        .replace("control_horizon = 2", "control_horizon = 1")
+    )
+    p = build_problem(config.loads(text), "surge")
+    sol = solve_mpqp(p, progress=False)
+    tree = build_tree([r.facets for r in sol.regions], [r.vertices for r in sol.regions])
+    facets = np.vstack([r.facets for r in sol.regions])
+    starts = np.cumsum([0] + [r.facets.shape[0] for r in sol.regions[:-1]])
+    rng = np.random.default_rng(6)
+    n = p.n_theta
+    for theta in rng.uniform(p.theta_min, p.theta_max, (3000, n)):
+        worst = np.maximum.reduceat(facets[:, :n] @ theta - facets[:, n], starts)
+        hits = set(np.nonzero(worst <= INSIDE_TOL)[0].tolist())
+        node = 0
+        leaf = 0
+        if tree.n_nodes:
+            while True:
+                row = tree.tree_hyperplanes[node]
+                child = tree.tree_children[node, 0 if row[:n] @ theta <= row[n] else 1]
+                if child < 0:
+                    leaf = -child - 1
+                    break
+                node = child
+        cands = set(
+            tree.leaf_regions[tree.leaf_offsets[leaf] : tree.leaf_offsets[leaf + 1]].tolist()
+        )
+        assert not hits or hits & cands, f"θ={theta}: regions {hits} not in leaf {cands}"

@@ -1,0 +1,95 @@
+"""Verification: a correct table passes against Clarabel; a wrong law or a hole is caught."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from mca_server import config
+from mca_server.builder import build_axis
+from mca_server.errors import BuildError
+from mca_server.qp import QpSolver, polish, solve_qp
+from mca_server.verify import feasibility_margin, verify_table
+
+
+@pytest.fixture(scope="module")
+def heave():
+    return build_axis(config.default(), "heave", verify_points=1000, seed=0)
+
+
+def test_build_axis_fills_every_array(heave):
+    from mca_server.axis_table import ARRAY_FIELDS
+
+    want = {"f64": np.float64, "u32": np.uint32, "i32": np.int32}
+    for name, dtype in ARRAY_FIELDS:
+        arr = getattr(heave, name)
+        assert arr.dtype == want[dtype], name
+        assert arr.flags["C_CONTIGUOUS"], name
+    assert heave.laws.shape == (heave.n_regions, 1, 4)
+    assert heave.region_facet_offsets[-1] == heave.facets.shape[0]
+    assert heave.region_active_offsets[-1] == heave.active.shape[0]
+    for key in (
+        "tree_depth",
+        "max_tests",
+        "n_nodes",
+        "n_leaves",
+        "build_time_s",
+        "verify_points",
+        "verify_max_error",
+        "verify_band",
+    ):
+        assert key in heave.extra
+    assert heave.extra["verify_points"] == 1000 + heave.n_regions
+    assert heave.extra["verify_max_error"] <= 1e-6
+
+
+def test_correct_table_passes(heave):
+    rep = verify_table(heave, n_points=2000, seed=7, input_scale=np.array([4.0]))
+    assert rep.points == 2000 and not rep.failures
+    assert rep.feasible + rep.infeasible == 2000 and rep.infeasible > 0
+    assert rep.max_error <= 1e-6
+    assert rep.polished >= rep.feasible - rep.band - 5
+
+
+def test_wrong_law_is_caught_and_named(heave):
+    bad = copy.deepcopy(heave)
+    # perturb the law of the largest region (by facet count) a little
+    r = int(np.argmax(np.diff(bad.region_facet_offsets.astype(np.int64))))
+    bad.laws = bad.laws.copy()
+    bad.laws[r, 0, -1] += 1e-3
+    with pytest.raises(BuildError, match=r"theta=\[") as exc:
+        verify_table(bad, n_points=3000, seed=8, input_scale=np.array([4.0]))
+    assert "heave" in str(exc.value)
+
+
+def test_hole_is_caught(heave):
+    bad = copy.deepcopy(heave)
+    # shrink one region by moving a facet inwards: its points become uncovered
+    r = int(np.argmax(np.diff(bad.region_facet_offsets.astype(np.int64))))
+    lo = int(bad.region_facet_offsets[r])
+    bad.facets = bad.facets.copy()
+    bad.facets[lo, -1] -= 0.05
+    rep = verify_table(bad, n_points=3000, seed=9, raise_on_failure=False)
+    assert any("table says infeasible" in f for f in rep.failures)
+
+
+def test_polish_is_exact_on_a_weakly_active_qp():
+    # min ½x² + x s.t. |x| ≤ 1: x* = −1 with the multiplier 0 (weakly active)
+    H, q = np.eye(1), np.array([1.0])
+    A, b = np.array([[1.0], [-1.0]]), np.array([1.0, 1.0])
+    raw = solve_qp(H, q, A, b)
+    assert raw.optimal and abs(raw.x[0] + 1.0) > 1e-9  # interior point is not exact here
+    pol = polish(H, q, A, b, raw)
+    assert pol is not None and pol.x[0] == pytest.approx(-1.0, abs=1e-14)
+
+
+def test_feasibility_margin_sign(heave):
+    inside = np.zeros(3)
+    assert feasibility_margin(heave, inside) > 0
+    far = heave.theta_max.copy()  # at the position and velocity limits, max reference
+    solver = QpSolver(heave.H, heave.A)
+    res = solver.solve(heave.F @ far + heave.f, heave.b + heave.S @ far)
+    m = feasibility_margin(heave, far)
+    assert (m < 0) == (res.status == "infeasible")
