@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fidelity_helpers import fast_config
 from mca_server import adaptive, baselines, config, metrics, optimal, scenarios
 from mca_server.build import cached_table_path
 from mca_server.cue import cue
@@ -13,7 +14,7 @@ from mca_server.cue import cue
 
 @pytest.fixture(scope="module")
 def cfg() -> config.Config:
-    return config.default()
+    return fast_config()
 
 
 def _window(name: str, t0: float, t1: float) -> np.ndarray:
@@ -27,8 +28,9 @@ def test_explicit_law_equals_implicit_at_the_thetas_of_an_explicit_run(cfg: conf
     veh = _window("double_lane_change", 2.0, 6.0)
     sim = cue(cfg, veh, algorithm="mpc")
     agr = baselines.law_agreement(cfg, veh, sim, cached_table_path(cfg), stride=10)
-    assert agr.points > 1000
-    assert agr.max_abs_diff <= 1e-6, agr
+    assert agr.points > 1000 and agr.infeasible == 0
+    assert agr.max_abs_diff <= 1e-9, agr  # Clarabel + active-set polishing
+    assert agr.max_abs_diff_raw <= 1e-6, agr  # Clarabel's interior-point solution as is
 
 
 def test_python_reference_loop_reproduces_the_core(cfg: config.Config) -> None:
@@ -43,7 +45,7 @@ def test_closed_loop_implicit_mpc_matches_the_explicit_core(cfg: config.Config) 
     veh = _window("double_lane_change", 3.0, 4.5)
     core = cue(cfg, veh, algorithm="mpc")
     imp = baselines.implicit(cfg, veh, cached_table_path(cfg))
-    assert np.max(np.abs(imp - core)) <= 1e-6
+    assert np.max(np.abs(imp - core)) <= 1e-9
 
 
 @pytest.mark.parametrize("algorithm", ["adaptive", "optimal"])

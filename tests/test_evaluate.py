@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mca_server import config, evaluate, scenarios, tuning
+from fidelity_helpers import fast_config
+from mca_server import evaluate, scenarios, tuning
 
 
 def test_jobs_on_a_process_pool_equal_in_process_runs() -> None:
-    cfg = config.default()
+    cfg = fast_config()
     d = scenarios.drive("step_accel", rate_hz=100.0)[:400]
     jobs = evaluate.make_jobs([("default", cfg)], [("step", d)], ["mpc", "washout"])
     pooled = evaluate.run_jobs(jobs, workers=2)

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mca_server import config, omct, report, scenarios
+from fidelity_helpers import fast_config
+from mca_server import omct, report, scenarios
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -32,7 +33,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> report.Report:
     csv = out / "dlc_short.csv"
     scenarios.save_csv(csv, short)
     return report.build(
-        config.default(),
+        fast_config(),
         [str(csv)],
         out,
         algorithms=("mpc", "washout"),
@@ -54,7 +55,7 @@ def test_report_files_and_content(built: report.Report) -> None:
     assert set(rows) == {"mpc", "washout"}
     assert rows["mpc"]["violations"] == 0.0
     assert "max_abs_diff" in built.agreement, built.agreement
-    assert float(built.agreement["max_abs_diff"]) <= 1e-6  # type: ignore[arg-type]
+    assert float(built.agreement["max_abs_diff"]) <= 1e-9  # type: ignore[arg-type]
 
 
 def test_report_renders_in_headless_chromium(built: report.Report, tmp_path: Path) -> None:
@@ -65,7 +66,10 @@ def test_report_renders_in_headless_chromium(built: report.Report, tmp_path: Pat
     assert body, dom.stdout[:500]
     attrs = body.group(1)
     assert 'data-images-ok="3"' in attrs, attrs  # every image decoded by the browser
-    assert "data-errors" not in dom.stdout, attrs  # script errors and console.error
+    html_tag = re.search(r"<html([^>]*)>", dom.stdout)
+    assert html_tag and "data-errors" not in html_tag.group(1) + attrs, (
+        attrs
+    )  # errors, console.error
     console = [ln for ln in dom.stderr.splitlines() if "CONSOLE" in ln or "Uncaught" in ln]
     assert console == [], console
     shot = tmp_path / "shot.png"

@@ -4,9 +4,10 @@
   (``cue(..., algorithm="washout")``).
 * ``implicit``: an implicit MPC of exactly the same formulation -- the table's own mp-QP
   ``min ½zᵀHz + (Fθ+f)ᵀz s.t. Az ≤ b + Sθ`` (``AxisTable.mpqp``) solved online with Clarabel
-  at every tick -- with the same θ construction, box clamp, saturation and integration as
-  the core (``online_ref``). Where θ is outside the mp-QP's feasible set (no QP solution),
-  the explicit law's documented fallback region is used and the tick counted.
+  at every tick (tight tolerances, then active-set polishing) -- with the same θ
+  construction, box clamp, saturation and integration as the core (``online_ref``). Where θ
+  is outside the mp-QP's feasible set (no QP solution), the explicit law's documented
+  fallback region is used and the tick counted.
 * ``law_agreement``: the explicit and the implicit law evaluated at the *same* θ sequence
   as the explicit (core) run produced -- θ reconstructed from the core's output rows (state
   at the tick) and the zero-order-held reference -- and the largest difference of the
@@ -55,21 +56,35 @@ class ExplicitLaw:
 class ImplicitLaw:
     """The table's mp-QP solved online by Clarabel (tight tolerances) at each call."""
 
-    def __init__(self, tables: dict[str, AxisTable]) -> None:
+    def __init__(self, tables: dict[str, AxisTable], polish: bool = True) -> None:
         self.tables = tables
+        self.polish = polish
         self.explicit = ExplicitLaw(tables)
         self.solvers = {a: QpSolver(t.H, t.A, tight=True) for a, t in tables.items()}
         self.solves = 0
         self.infeasible = 0
 
-    def solve(self, axis: str, theta: FloatArray) -> FloatArray | None:
-        """First move of the QP at θ, or None if it has no solution."""
+    def solve(self, axis: str, theta: FloatArray, polish: bool | None = None) -> FloatArray | None:
+        """First move of the QP at θ, or None if it has no solution.
+
+        With ``polish`` (default: the instance's setting) Clarabel's interior-point solution
+        is polished as OSQP does: the active set ``{i: λ_i > s_i}`` is read off the
+        solution and the equality-constrained KKT system solved exactly; the polished
+        point is kept only if it is primal feasible and dual feasible (else Clarabel's).
+        Near region boundaries (a constraint almost active) the interior point stops
+        ~1e-7 from the vertex; polishing removes that.
+        """
         t = self.tables[axis]
-        res = self.solvers[axis].solve(t.F @ theta + t.f, t.b + t.S @ theta)
+        q = t.F @ theta + t.f
+        b = t.b + t.S @ theta
+        res = self.solvers[axis].solve(q, b)
         self.solves += 1
         if not res.optimal:
             return None
-        return np.asarray(res.x[: t.n_u], dtype=np.float64)
+        z = np.asarray(res.x, dtype=np.float64)
+        if self.polish if polish is None else polish:
+            z = _polish(t.H, q, t.A, b, z, res.multipliers, res.slack)
+        return z[: t.n_u].copy()
 
     def __call__(self, axis: str, theta: FloatArray) -> tuple[FloatArray, bool]:
         u = self.solve(axis, theta)
@@ -77,6 +92,48 @@ class ImplicitLaw:
             self.infeasible += 1
             return self.explicit(axis, theta)[0], False
         return u, True
+
+
+def _polish(
+    H: FloatArray,
+    q: FloatArray,
+    A: FloatArray,
+    b: FloatArray,
+    z: FloatArray,
+    lam: FloatArray,
+    slack: FloatArray,
+    tol: float = 1e-9,
+) -> FloatArray:
+    """The exact QP optimum on an active set read off an interior-point solution, or ``z``.
+
+    Candidate active sets: ``{λ_i > s_i}``, then ``{s_i ≤ δ}`` for growing δ. A candidate's
+    KKT solution is accepted only if it is primal feasible and its multipliers are ≥ 0 --
+    then, H being positive definite, it *is* the unique optimum (certified, not guessed).
+    """
+    n = H.shape[0]
+    scale = 1.0 + float(np.max(np.abs(b)))
+    candidates = [np.flatnonzero(lam > slack)]
+    candidates += [np.flatnonzero(slack <= d * scale) for d in (1e-8, 1e-6, 1e-4, 1e-2, 3e-2)]
+    seen: set[tuple[int, ...]] = set()
+    for act in candidates:
+        key = tuple(int(i) for i in act)
+        if key in seen or len(act) > n:
+            continue
+        seen.add(key)
+        Aa = A[act]
+        K = np.zeros((n + len(act), n + len(act)))
+        K[:n, :n] = H
+        K[:n, n:] = Aa.T
+        K[n:, :n] = Aa
+        try:
+            sol = np.linalg.solve(K, np.concatenate([-q, b[act]]))
+        except np.linalg.LinAlgError:
+            continue
+        zp, lp = sol[:n], sol[n:]
+        lam_scale = 1.0 + float(np.max(np.abs(lp), initial=0.0))
+        if np.all(A @ zp <= b + tol * scale) and np.all(lp >= -tol * lam_scale):
+            return np.asarray(zp, dtype=np.float64)
+    return z
 
 
 def boxes(tables: dict[str, AxisTable]) -> dict[str, tuple[FloatArray, FloatArray]]:
@@ -124,7 +181,8 @@ class Agreement:
 
     points: int = 0
     infeasible: int = 0  # θ where the QP has no solution (explicit uses its fallback)
-    max_abs_diff: float = 0.0
+    max_abs_diff: float = 0.0  # against the polished Clarabel solution
+    max_abs_diff_raw: float = 0.0  # against Clarabel's interior-point solution as returned
     per_axis: dict[str, float] = field(default_factory=dict)
 
 
@@ -159,13 +217,15 @@ def law_agreement(
         thetas = np.minimum(np.maximum(thetas, t.theta_min), t.theta_max)
         worst = 0.0
         for theta in thetas:
-            u_imp = law.solve(axis, theta)
+            u_raw = law.solve(axis, theta, polish=False)
+            u_imp = law.solve(axis, theta, polish=True)
             region, inside = t.locate(theta)
-            if u_imp is None or not inside:
+            if u_imp is None or u_raw is None or not inside:
                 out.infeasible += 1
                 continue
-            d = float(np.max(np.abs(t.law_at(region, theta) - u_imp)))
-            worst = max(worst, d)
+            u_exp = t.law_at(region, theta)
+            worst = max(worst, float(np.max(np.abs(u_exp - u_imp))))
+            out.max_abs_diff_raw = max(out.max_abs_diff_raw, float(np.max(np.abs(u_exp - u_raw))))
             out.points += 1
         out.per_axis[axis] = worst
         out.max_abs_diff = max(out.max_abs_diff, worst)

@@ -14,31 +14,31 @@ from collections.abc import Sequence
 
 from mca_server.errors import McaError
 
-#: Subcommands in the order ``mca --help`` lists them.
-COMMANDS = (
-    "build",
-    "cue",
-    "serve",
-    "sim",
-    "demo",
-    "replay",
-    "log",
-    "evaluate",
-    "report",
-    "tune",
-)
+#: Subcommands in the order ``mca --help`` lists them, with their one-line help. Only the
+#: module of the command being run is imported, so ``mca`` starts fast.
+COMMANDS: dict[str, str] = {
+    "build": "build and verify the explicit-MPC region table of a config",
+    "cue": "cue a vehicle drive CSV into 1 kHz platform commands (offline)",
+    "serve": "run the real-time cueing server (Zenoh in/out, MCAP log)",
+    "sim": "publish a built-in manoeuvre or a CSV drive as vehicle motion over Zenoh",
+    "demo": "one command: server + simulated drive over Zenoh, MCAP log, audit, plot",
+    "replay": "audit a server log: latency, jitter, losses, determinism; re-cue it",
+    "log": "log tools: 'recover' salvages a truncated MCAP log",
+    "evaluate": "objective cueing metrics of drives x algorithms x configs",
+    "report": "HTML report of one or more drives (plots, OMCT, metrics, baselines)",
+    "tune": "sweep tuning keys over the drives; Pareto front of fidelity vs workspace",
+}
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mca", description="Explicit-MPC motion cueing.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"mca_server.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"mca_server.commands.{name}":
-                raise
-            continue  # command not part of this build
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    for name, help_text in COMMANDS.items():
+        if name != chosen:
+            sub.add_parser(name, help=help_text)
+            continue
+        module = importlib.import_module(f"mca_server.commands.{name}")
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
@@ -46,7 +46,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parser(argv).parse_args(argv)
     try:
         code: int = args._run(args)
     except McaError as exc:

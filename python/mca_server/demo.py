@@ -68,23 +68,30 @@ def _wait_state(session: zenoh.Session, keys: RigKeys, state: str, timeout_s: fl
         sub.undeclare()  # type: ignore[no-untyped-call]
 
 
-def run_demo(out_dir: str | Path, *, progress: bool = True) -> dict[str, Any]:
-    """Run the demo; returns the summary (also written to ``DIR/demo.json``)."""
+def run_demo(
+    out_dir: str | Path,
+    *,
+    config_path: str | Path | None = None,
+    table: str | Path | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the demo (default config and its cached table unless given); returns the
+    summary (also written to ``DIR/demo.json``)."""
     from mca_server.build import cached_table_path
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     say = print if progress else (lambda *_a, **_k: None)
     t_start = time.monotonic()
-    cfg0 = config_mod.default()
-    say("mca demo: default table ...", flush=True)
-    table = cached_table_path(cfg0, progress=progress)
+    base_text = Path(config_path).read_text() if config_path else config_mod.default_text()
+    cfg0 = config_mod.load(config_path) if config_path else config_mod.default()
+    say("mca demo: table ...", flush=True)
+    table = Path(table) if table else cached_table_path(cfg0, progress=progress)
     cfg_path = out / "demo.toml"
     # SCHED_FIFO for the server and the simulator thread where permitted (root or
     # CAP_SYS_NICE): on a shared machine a drive would otherwise see ticks tens of ms late
     cfg_path.write_text(
-        config_mod.default_text()
-        + '\n[service]\nrig = "demo"\n\n[engine]\nrealtime_priority = 50\n'
+        base_text + '\n[service]\nrig = "demo"\n\n[engine]\nrealtime_priority = 50\n'
     )
     cfg = config_mod.load(cfg_path)
     keys = RigKeys(cfg.service.prefix, cfg.service.rig)
@@ -137,7 +144,7 @@ def run_demo(out_dir: str | Path, *, progress: bool = True) -> dict[str, Any]:
         server.wait(timeout=30)
     say("mca demo: auditing the log ...", flush=True)
     audit = replay(log)
-    fidelity = _fidelity(log, feed, n_lead, drive, cfg, table)
+    fidelity = _fidelity(log, feed, n_lead, drive, cfg0, table)
     summary = {
         "log": str(log),
         "plot": str(out / "demo.png"),
@@ -156,7 +163,7 @@ def run_demo(out_dir: str | Path, *, progress: bool = True) -> dict[str, Any]:
         "fidelity": fidelity,
         "wall_time_s": round(time.monotonic() - t_start, 1),
     }
-    _plot(log, feed, drive, cfg, table, out / "demo.png", summary)
+    _plot(log, feed, drive, cfg0, table, out / "demo.png", summary)
     (out / "demo.json").write_text(json.dumps(summary, indent=1))
     ready.unlink(missing_ok=True)
     return summary
@@ -187,7 +194,7 @@ def _fidelity(
         online[col] = round(float(np.sqrt(np.mean(err**2))), 4) if err.size else None
     offline = {}
     for algo in ("mpc", "washout"):
-        sim = cue(None, drive, algorithm=algo, table=table)  # the default config
+        sim = cue(cfg, drive, algorithm=algo, table=table)
         s = metrics.summary(drive, sim, cfg)
         offline[algo] = {k: round(v, 4) for k, v in s.items() if k.startswith("rmse")}
     ratio = offline["mpc"]["rmse_sf"] / max(offline["washout"]["rmse_sf"], 1e-12)
@@ -213,7 +220,7 @@ def _plot(
     cmds, ref = _online_reference(log, feed)
     c = {n: i for i, n in enumerate(protocol.COMMAND_COLUMNS)}
     t = cmds["row"][:, 0] - cmds["row"][0, 0]
-    wash = cue(None, drive, algorithm="washout", table=table)
+    wash = cue(cfg, drive, algorithm="washout", table=table)
     # the offline washout on the time base of the online run (drive starts after the lead-in)
     n_lead = len(feed) - len(drive) - _TAIL
     first = int(np.argmax(cmds["input_seq"] > n_lead))

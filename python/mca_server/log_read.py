@@ -21,26 +21,39 @@ import zstandard
 from mca_server.errors import LogError
 
 MAGIC = b"\x89MCAP0\r\n"
-_OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x04, 0x05, 0x06
+_OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX = 0x04, 0x05, 0x06, 0x07
 _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END, _OP_FOOTER = 0x09, 0x0C, 0x0F, 0x02
 _MSG = struct.Struct("<QHIQ")  # record length, channel id, sequence, log_time
 
 
 @dataclass
 class Topic:
-    """All messages of one topic: concatenated payloads and log times (ns)."""
+    """All messages of one topic: payloads and log times (ns).
+
+    Fixed-size payloads read through the message indexes arrive as ``blocks`` (2-D uint8
+    arrays, one row per message) and ``block_times``; others as ``parts`` / ``times``.
+    """
 
     name: str
     encoding: str
     parts: list[bytes] = field(default_factory=list)
     times: list[int] = field(default_factory=list)
+    blocks: list[np.ndarray] = field(default_factory=list)
+    block_times: list[np.ndarray] = field(default_factory=list)
+    fixed_size: int = 0  # payload size if every message of the topic has it, else 0
 
     @property
     def data(self) -> bytes:
+        if self.blocks and self.parts:
+            raise LogError(f"topic '{self.name}': mixed indexed and unindexed chunks")
+        if self.blocks:
+            return np.concatenate(self.blocks).tobytes()
         return b"".join(self.parts)
 
     @property
     def log_time_ns(self) -> np.ndarray:
+        if self.blocks:
+            return np.concatenate(self.block_times)
         return np.asarray(self.times, dtype=np.int64)
 
 
@@ -75,9 +88,10 @@ def _string_map(buf: bytes | memoryview, off: int) -> dict[str, str]:
 
 
 class _Reader:
-    def __init__(self) -> None:
+    def __init__(self, fixed_sizes: dict[str, int]) -> None:
         self.channels: dict[int, Topic] = {}
         self.topics: dict[str, Topic] = {}
+        self.fixed_sizes = fixed_sizes
 
     def channel(self, body: bytes | memoryview) -> None:
         cid, _schema_id = struct.unpack_from("<HH", body, 0)
@@ -85,7 +99,42 @@ class _Reader:
         encoding, off = _string(body, off)
         if cid not in self.channels:
             t = self.topics.setdefault(topic, Topic(topic, encoding))
+            t.fixed_size = self.fixed_sizes.get(topic, 0)
             self.channels[cid] = t
+
+    def chunk_indexed(self, buf: bytes, indexes: dict[int, np.ndarray]) -> bool:
+        """Take a chunk's messages through its message indexes: fixed-size topics with numpy
+        (no per-message Python), the few others by slicing. False: parse it instead."""
+        raw = np.frombuffer(buf, dtype=np.uint8)
+        n_records = 0
+        for cid, entries in indexes.items():
+            topic = self.channels.get(cid)
+            if topic is None:
+                return False
+            off = entries[:, 1].astype(np.int64)
+            if len(off) and (off.max() + 31 > len(raw) or off.min() < 0):
+                return False
+            if topic.fixed_size and len(off):
+                lens = raw[off[:, None] + 1 + np.arange(8)].copy().view("<u8").ravel()
+                if np.any(lens != topic.fixed_size + 22):
+                    return False
+                if off.max() + 31 + topic.fixed_size > len(raw):
+                    return False
+            n_records += len(off)
+        if n_records == 0:
+            return False
+        for cid, entries in indexes.items():
+            topic = self.channels[cid]
+            off = entries[:, 1].astype(np.int64)
+            if topic.fixed_size:
+                topic.blocks.append(raw[off[:, None] + 31 + np.arange(topic.fixed_size)])
+                topic.block_times.append(entries[:, 0].astype(np.int64))
+            else:
+                for o, t in zip(off.tolist(), entries[:, 0].tolist(), strict=True):
+                    (ln,) = struct.unpack_from("<Q", buf, o + 1)
+                    topic.parts.append(buf[o + 31 : o + 9 + ln])
+                    topic.times.append(t)
+        return True
 
     def chunk_records(self, buf: bytes) -> None:
         off, n = 0, len(buf)
@@ -109,8 +158,12 @@ class _Reader:
             off = end
 
 
-def read(path: str | Path) -> Log:
-    """Read every intact message of an mca MCAP log."""
+def read(path: str | Path, fixed_sizes: dict[str, int] | None = None) -> Log:
+    """Read every intact message of an mca MCAP log.
+
+    ``fixed_sizes`` (topic → payload bytes) enables the fast path for those topics: their
+    messages are gathered with numpy through the chunk's message index records.
+    """
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -119,7 +172,18 @@ def read(path: str | Path) -> Log:
     if raw[:8] != MAGIC:
         raise LogError(f"'{p}' is not an MCAP file (bad magic)")
     view = memoryview(raw)
-    r = _Reader()
+    r = _Reader(fixed_sizes or {})
+    pending: bytes | None = None  # last chunk, until its message indexes are read
+    indexes: dict[int, np.ndarray] = {}
+
+    def settle() -> None:
+        nonlocal pending
+        if pending is not None:
+            if not (indexes and r.chunk_indexed(pending, indexes)):
+                r.chunk_records(pending)
+            pending = None
+        indexes.clear()
+
     metadata: dict[str, dict[str, str]] = {}
     attachments: dict[str, bytes] = {}
     off, n = 8, len(raw)
@@ -148,8 +212,17 @@ def read(path: str | Path) -> Log:
                     raise LogError(f"chunk compression '{comp}' is not supported by the audit")
                 if crc and zlib.crc32(data) != crc:
                     raise LogError(f"chunk at byte {off} fails its CRC")
-                r.chunk_records(data)
+                settle()
+                # the channel records of a chunk come first: register them before the index
+                # path runs (it needs to know each channel's topic)
+                _register_channels(r, data)
+                pending = data
+            elif op == _OP_MESSAGE_INDEX:
+                (cid, nbytes) = struct.unpack_from("<HI", body, 0)
+                entries = np.frombuffer(body, dtype="<u8", count=nbytes // 8, offset=6)
+                indexes[cid] = entries.reshape(-1, 2)
             elif op == _OP_CHANNEL:
+                settle()
                 r.channel(body)
             elif op == _OP_MESSAGE:
                 _ln, cid, _seq, log_time = _MSG.unpack_from(raw, off + 1)
@@ -167,8 +240,27 @@ def read(path: str | Path) -> Log:
             elif op in (_OP_DATA_END, _OP_FOOTER):
                 complete = True
                 break
+            else:
+                settle()
         except (LogError, zstandard.ZstdError, struct.error, KeyError) as exc:
             problem = f"corrupt record at byte {off}: {exc}"
             break
         off = end
+    try:
+        settle()
+    except (LogError, struct.error, KeyError) as exc:
+        problem = problem or f"corrupt last chunk: {exc}"
     return Log(r.topics, metadata, attachments, complete, problem)
+
+
+def _register_channels(r: _Reader, buf: bytes) -> None:
+    """Channel records at the start of a chunk (before its first message)."""
+    off, n = 0, len(buf)
+    while off + 9 <= n:
+        op = buf[off]
+        (ln,) = struct.unpack_from("<Q", buf, off + 1)
+        if op == _OP_MESSAGE:
+            return
+        if op == _OP_CHANNEL:
+            r.channel(memoryview(buf)[off + 9 : off + 9 + ln])
+        off += 9 + ln

@@ -30,6 +30,7 @@ import numpy as np
 
 from mca_server import log_read, protocol
 from mca_server.errors import LogError
+from mca_server.recorder import CDR_TOPICS
 
 LATE_TICK_US = 2000.0
 _NEW_STREAM_SEQ_JUMP = 10_000
@@ -61,7 +62,8 @@ class Decoded:
 
 
 def decode(path: str | Path) -> Decoded:
-    log = log_read.read(path)
+    sizes = {t: protocol.SCHEMAS[name][1] for t, name in CDR_TOPICS.items()}
+    log = log_read.read(path, fixed_sizes=sizes)
     cmd = protocol.platform_command_array(log.topic("/platform/command").data)
     ticks = protocol.tick_timing_array(log.topic("/tick").data)
     inputs = protocol.received_motion_array(log.topic("/vehicle/motion").data)
@@ -201,40 +203,44 @@ def rerun(d: Decoded, table_path: Path, rate_hz: float, algorithm: str = "mpc") 
     if len(tick_ids) == 0:
         return np.zeros((0, 19))
     first, last = int(tick_ids[0]), int(tick_ids[-1])
-    by_tick: dict[int, list[Any]] = {}
+    requests: dict[int, list[str]] = {}
     for ev in d.events:
         if ev.get("kind") == "request":
-            by_tick.setdefault(int(ev["tick"]), []).append(("req", ev["request"]))
-    inp = d.inputs
-    sf, ar = inp["specific_force"].tolist(), inp["angular_rate"].tolist()
-    for i, (tick, seq, stamp) in enumerate(
-        zip(inp["applied_tick"].tolist(), inp["seq"].tolist(), inp["stamp_ns"].tolist(),
-            strict=True)
-    ):  # fmt: skip
-        by_tick.setdefault(int(tick), []).append(("in", [float(seq), stamp * 1e-9, *sf[i], *ar[i]]))
+            requests.setdefault(int(ev["tick"]), []).append(str(ev["request"]))
+    inp = d.inputs  # log order = the order the core took them
+    applied = inp["applied_tick"].astype(np.int64)
+    if np.any(np.diff(applied) < 0):
+        raise LogError("inputs in the log are not in the order the core applied them")
+    rows = np.column_stack(
+        [inp["seq"].astype(np.float64), inp["stamp_ns"] * 1e-9, inp["specific_force"],
+         inp["angular_rate"]]
+    ).tolist()  # fmt: skip
+    ks = np.arange(first, last + 2)
+    bounds = np.searchsorted(applied, ks).tolist()
     push = getattr(cue, "push", None)
-    out = np.empty((last - first + 1, 19))
     step = cue.step
-    for k in range(first, last + 1):
-        todo = by_tick.get(k)
-        sample = None
-        if todo:
-            samples = [v for kind, v in todo if kind == "in"]
-            for kind, v in todo:
-                if kind == "req":
-                    # a refusal here was a refusal in the log too (accepted=false)
-                    with contextlib.suppress(Exception):
-                        cue.request(v)
-            if len(samples) > 1:
-                if push is None:
-                    raise LogError(
-                        f"tick {k} took {len(samples)} inputs; this core's Cueing cannot "
-                        "push without a tick (needs Cueing.push)"
-                    )
-                for s in samples[:-1]:
-                    push(s)
-            sample = samples[-1] if samples else None
-        out[k - first] = step(sample)
+    out = np.empty((last - first + 1, 19))
+    for i, k in enumerate(range(first, last + 1)):
+        reqs = requests.get(k)
+        if reqs:
+            for req in reqs:
+                # a refusal here was a refusal in the log too (accepted=false)
+                with contextlib.suppress(Exception):
+                    cue.request(req)
+        a, b = bounds[i], bounds[i + 1]
+        if b - a == 1:
+            out[i] = step(rows[a])
+        elif b == a:
+            out[i] = step(None)
+        else:
+            if push is None:
+                raise LogError(
+                    f"tick {k} took {b - a} inputs; this core's Cueing cannot push "
+                    "without a tick (needs Cueing.push)"
+                )
+            for r in rows[a : b - 1]:
+                push(r)
+            out[i] = step(rows[b - 1])
     return out
 
 

@@ -302,6 +302,7 @@ def _agreement(cfg: Config, drive: tuple[str, FloatArray], stride: int) -> dict[
         "points": agr.points,
         "infeasible": agr.infeasible,
         "max_abs_diff": agr.max_abs_diff,
+        "max_abs_diff_raw": agr.max_abs_diff_raw,
         "per_axis": agr.per_axis,
     }
 
@@ -407,7 +408,9 @@ def _html(cfg: Config, rep: Report, pngs: dict[str, bytes]) -> str:
                 f"<p>Explicit law vs Clarabel solve of the same mp-QP at the θ of every "
                 f"{a['stride']}th tick of the explicit run of <b>{html.escape(str(a['drive']))}"
                 f"</b>: {a['points']} points, largest |Δu| = <span class='{cls}'>{diff:.2e}"
-                f"</span> ({per_txt}); {a['infeasible']} θ outside the feasible set "
+                f"</span> ({per_txt}) after active-set polishing of Clarabel's solution, "
+                f"{float(a['max_abs_diff_raw']):.2e} against Clarabel's interior-point "  # type: ignore[arg-type]
+                f"solution as returned; {a['infeasible']} θ outside the feasible set "
                 "(fallback).</p>"
             )
     for d in rep.drives:

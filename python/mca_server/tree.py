@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 F64 = NDArray[np.float64]
 
+DUP_LIMIT = 1.5  # a split may list at most this times the node's regions on its two sides
 SIDE_TOL = 5e-10  # side-test margin (physical, unit-norm rows); < axis_table.INSIDE_TOL
 
 
@@ -104,7 +105,10 @@ def build_tree(
             worst = np.maximum(nl, nr)
             score = worst * (2 * regs.shape[0] + 1) + nl + nr
             best = int(np.argmin(score))
-            if worst[best] < regs.shape[0]:
+            # progress: both sides smaller and bounded duplication (else the tree can grow
+            # exponentially when every split only peels one region off)
+            n_here = regs.shape[0]
+            if worst[best] < n_here and nl[best] + nr[best] <= DUP_LIMIT * n_here:
                 split = (pick[best], regs[left[:, best]], regs[right[:, best]])
         if split is None:
             code = -len(leaves) - 1

@@ -41,6 +41,11 @@ def run(args: argparse.Namespace) -> int:
         f"  input->command latency us: p50 {lat['p50']}  p99 {lat['p99']}  "
         f"p99.9 {lat['p999']}  max {lat['max']}  ({report['latency_samples']} samples)"
     )
+    tp = report["tick_to_publish_us"]
+    print(
+        f"  of which tick start->publish us: p50 {tp['p50']}  p99 {tp['p99']}  max {tp['max']}"
+        " (the rest is the wait for the next tick)"
+    )
     print(
         f"  tick period jitter us: p50 {jit['p50']}  p99 {jit['p99']}  max {jit['max']}; "
         f"late ticks (>2 ms): {report['late_ticks']}, max lateness {report['max_lateness_us']} us"
