@@ -72,11 +72,14 @@ def test_rust_matches_python_on_grid_tables(tmp_path: Path, hole: bool) -> None:
 
 def test_rust_matches_python_on_golden_tables() -> None:
     paths = _rust_readable_goldens()
+    assert paths, "no golden table the Rust reader accepts (expected heave_small.mcat)"
     for i, path in enumerate(paths):
         _compare(path, seed=100 + i)
 
 
-SMALL_2DOF = (GOLDEN / "small.toml").read_text().split("[mpc]")[0] + """
+SMALL_2DOF = (
+    (GOLDEN / "small.toml").read_text().split("[mpc]")[0]
+    + """
 [mpc]
 sample_time_s = 0.1
 horizon = 3
@@ -94,6 +97,7 @@ model = "washout"
 [cueing.yaw]
 model = "off"
 """
+)
 
 
 def test_rust_matches_python_on_a_built_2dof_table(tmp_path: Path) -> None:

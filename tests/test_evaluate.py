@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fidelity_helpers import fast_config
-from mca_server import evaluate, scenarios, tuning
+from mca_server import evaluate, metrics, scenarios, tuning
 
 
 def test_jobs_on_a_process_pool_equal_in_process_runs() -> None:
@@ -34,3 +34,16 @@ def test_pareto_front_and_grid_variants() -> None:
     v = tuning.variants(None, {"cueing.xy.braking_time_s": [1.0, 2.0]})
     assert [c.cueing["sway"].braking_time_s for _, c in v] == [1.0, 2.0]
     assert [c.cueing["surge"].braking_time_s for _, c in v] == [1.0, 2.0]
+
+
+def test_core_run_ticks_like_cue_and_reports_the_bounds() -> None:
+    from mca_server.cue import cue
+
+    cfg = fast_config()
+    d = scenarios.drive("braking_step", rate_hz=50.0)
+    sim, ticks = evaluate.core_run(cfg, d, "mpc")
+    assert np.array_equal(sim, cue(cfg, d, algorithm="mpc"))
+    b = metrics.core_bounds(ticks)
+    # Braking from 80 km/h: the surge DOF is clamped by some bound part of the time.
+    assert 0.0 < sum(v for k, v in b.items() if k.startswith("surge.core_bound_")) < 1.0
+    assert b["fallback_share"] == 0.0

@@ -119,3 +119,28 @@ def test_mcap_vehicle_motion_channel_is_read(tmp_path: Path) -> None:
     junk.write_bytes(io.BytesIO(b"not an mcap file at all").read())
     with pytest.raises(LogError):
         scenarios.load_mcap(junk)
+
+
+def test_mcap_server_log_keeps_only_accepted_received_samples(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    d = scenarios.drive("launch", rate_hz=100.0)[:200]
+    p = tmp_path / "server.mcap"
+    with p.open("wb") as fh:
+        w = Writer(fh)
+        w.start()
+        name = "mca_msgs/msg/ReceivedMotion"
+        sid = w.register_schema(name, "ros2msg", protocol.RECEIVED_MOTION_MSG.encode())
+        cid = w.register_channel("/vehicle/motion", "cdr", sid)
+        for i, row in enumerate(d):
+            stamp = round(row[0] * 1e9)
+            verdict = 2 if i == 50 else 0  # one out-of-range sample, rejected by the server
+            data = protocol.encode_received_motion(
+                verdict, i + 1, stamp, stamp + 1000, i, row[1:4], row[4:7]
+            )
+            w.add_message(cid, log_time=stamp + 1000, data=data, publish_time=stamp, sequence=i)
+        w.finish()
+    got = scenarios.load_mcap(p)
+    keep = np.arange(len(d)) != 50
+    assert got.shape == (len(d) - 1, 7)
+    assert np.allclose(got, d[keep], atol=1e-9)

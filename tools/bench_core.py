@@ -10,7 +10,8 @@ Prints µs per 1 kHz tick of
   the same θ, clamp, saturation and integration as the core) on the first ``--reference-s``;
 - the same loop with the law replaced by an online Clarabel solve of each axis's mp-QP per
   tick (the implicit MPC) on the first ``--clarabel-s``;
-and the ratios. The table is the default config's, from the build cache (built if missing).
+and the ratios. The table is the config's (default: the packaged default), from the
+build cache (built if missing).
 """
 
 from __future__ import annotations
@@ -63,9 +64,10 @@ def main() -> None:
     ap.add_argument("--clarabel-s", type=float, default=0.5)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--engine-s", type=float, default=5.0)
+    ap.add_argument("--config", help="config TOML (default: the packaged default config)")
     args = ap.parse_args()
 
-    cfg = config.default()
+    cfg = config.resolve(args.config)
     t0 = time.perf_counter()
     table = cached_table_path(cfg)
     print(f"table {table} ({time.perf_counter() - t0:.1f} s to find/build)")

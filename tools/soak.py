@@ -76,7 +76,9 @@ def main() -> int:
     ap.add_argument("--realtime-priority", type=int, default=0,
                     help="SCHED_FIFO priority of the server (0 = off; needs root)")  # fmt: skip
     ap.add_argument("--out", default="out/soak")
-    ap.add_argument("--warmup-s", type=float, default=30.0)
+    # measured here: the server's RSS grows ~3-4 MB in the first 2-3 minutes (allocator
+    # arenas, zenoh buffers), then stays flat; growth is judged after this warm-up
+    ap.add_argument("--warmup-s", type=float, default=180.0)
     ap.add_argument("--config", help="base config TOML (default: the built-in default)")
     ap.add_argument("--table", help="its table (default: the cached build of the config)")
     args = ap.parse_args()
@@ -151,8 +153,11 @@ def main() -> int:
         "rss_kb_after_warmup": after[0],
         "rss_kb_end": after[-1],
         "rss_growth_kb": growth_kb,
+        "rss_kb_per_minute": [kb for ts, kb in rss if int(ts) % 60 < 5],
         "log_mb": round(log.stat().st_size / 1e6, 1),
-        "audit_s": round(audit_s, 2),
+        "audit_s": rep["audit_time_s"],
+        "determinism_s": rep["determinism_time_s"],
+        "replay_total_s": round(audit_s, 2),
         "sim_max_send_late_us": getattr(result.get("sim"), "max_late_us", None),
     }
     print(json.dumps(figures, indent=1))
@@ -161,7 +166,8 @@ def main() -> int:
         "latency p99 <= 1 ms": lat["p99"] is not None and lat["p99"] <= 1000.0,
         "0 lost samples": rep["lost_samples"] == 0,
         "RSS growth < 1 MB after warm-up": growth_kb < 1024,
-        "audit <= 10 s per 10 min": audit_s <= 10.0 * max(args.minutes, 1e-9) / 10.0 + 0.5,
+        "audit <= 10 s per 10 min": rep["audit_time_s"] <= 10.0 * max(args.minutes, 1e-9) / 10.0,
+        "audit + determinism <= 10 s per 10 min": audit_s <= 10.0 * max(args.minutes, 1e-9) / 10.0,
     }
     for name, ok in targets.items():
         print(f"  {'PASS' if ok else 'MISS'}  {name}")

@@ -228,7 +228,9 @@ def _plot(
     fig, ax = plt.subplots(2, 2, figsize=(12, 7), constrained_layout=True)
     a = ax[0, 0]
     a.plot(t, ref[:, 2], "k", lw=1, label="vehicle ay")
-    a.plot(t, cmds["row"][:, c["fy"]], "C0", label="platform fy, explicit MPC (online)")
+    a.plot(
+        t, cmds["row"][:, c["fy"]], "C0", label=f"platform fy, online ({cfg.cueing['sway'].model})"
+    )
     a.plot(t_w, wash[:, c["fy"]], "C1--", lw=1, label="platform fy, classical washout")
     a.set(xlabel="s", ylabel="m/s²", title="lateral specific force")
     a.legend(fontsize=8)

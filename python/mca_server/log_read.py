@@ -28,32 +28,20 @@ _MSG = struct.Struct("<QHIQ")  # record length, channel id, sequence, log_time
 
 @dataclass
 class Topic:
-    """All messages of one topic: payloads and log times (ns).
-
-    Fixed-size payloads read through the message indexes arrive as ``blocks`` (2-D uint8
-    arrays, one row per message) and ``block_times``; others as ``parts`` / ``times``.
-    """
+    """All messages of one topic: payloads and log times (ns), in file order."""
 
     name: str
     encoding: str
     parts: list[bytes] = field(default_factory=list)
     times: list[int] = field(default_factory=list)
-    blocks: list[np.ndarray] = field(default_factory=list)
-    block_times: list[np.ndarray] = field(default_factory=list)
     fixed_size: int = 0  # payload size if every message of the topic has it, else 0
 
     @property
     def data(self) -> bytes:
-        if self.blocks and self.parts:
-            raise LogError(f"topic '{self.name}': mixed indexed and unindexed chunks")
-        if self.blocks:
-            return np.concatenate(self.blocks).tobytes()
         return b"".join(self.parts)
 
     @property
     def log_time_ns(self) -> np.ndarray:
-        if self.blocks:
-            return np.concatenate(self.block_times)
         return np.asarray(self.times, dtype=np.int64)
 
 
@@ -103,37 +91,25 @@ class _Reader:
             self.channels[cid] = t
 
     def chunk_indexed(self, buf: bytes, indexes: dict[int, np.ndarray]) -> bool:
-        """Take a chunk's messages through its message indexes: fixed-size topics with numpy
-        (no per-message Python), the few others by slicing. False: parse it instead."""
-        raw = np.frombuffer(buf, dtype=np.uint8)
-        n_records = 0
+        """Take a chunk's messages through its message indexes (no walk over the records):
+        a fixed-size payload is a plain slice at its offset; the bulk decoders then check
+        every payload's header and version. False: walk the records instead."""
+        n = len(buf)
         for cid, entries in indexes.items():
-            topic = self.channels.get(cid)
-            if topic is None:
+            if cid not in self.channels or (len(entries) and int(entries[:, 1].max()) + 31 > n):
                 return False
-            off = entries[:, 1].astype(np.int64)
-            if len(off) and (off.max() + 31 > len(raw) or off.min() < 0):
-                return False
-            if topic.fixed_size and len(off):
-                lens = raw[off[:, None] + 1 + np.arange(8)].copy().view("<u8").ravel()
-                if np.any(lens != topic.fixed_size + 22):
-                    return False
-                if off.max() + 31 + topic.fixed_size > len(raw):
-                    return False
-            n_records += len(off)
-        if n_records == 0:
-            return False
         for cid, entries in indexes.items():
             topic = self.channels[cid]
-            off = entries[:, 1].astype(np.int64)
+            offsets = entries[:, 1].tolist()
             if topic.fixed_size:
-                topic.blocks.append(raw[off[:, None] + 31 + np.arange(topic.fixed_size)])
-                topic.block_times.append(entries[:, 0].astype(np.int64))
+                size = topic.fixed_size
+                topic.parts.extend([buf[o + 31 : o + 31 + size] for o in offsets])
             else:
-                for o, t in zip(off.tolist(), entries[:, 0].tolist(), strict=True):
-                    (ln,) = struct.unpack_from("<Q", buf, o + 1)
-                    topic.parts.append(buf[o + 31 : o + 9 + ln])
-                    topic.times.append(t)
+                unpack = struct.unpack_from
+                topic.parts.extend(
+                    [buf[o + 31 : o + 9 + unpack("<Q", buf, o + 1)[0]] for o in offsets]
+                )
+            topic.times.extend(entries[:, 0].tolist())
         return True
 
     def chunk_records(self, buf: bytes) -> None:

@@ -307,6 +307,8 @@ def replay(
     report = audit(d)
     rate = float(d.log.metadata.get("config", {}).get("tick_rate_hz", "1000.0"))
     report["deterministic"] = None
+    report["audit_time_s"] = round(time.perf_counter() - t0, 3)  # read + decode + audit
+    t1 = time.perf_counter()
     if check_determinism:
         tpath = _table_of(d, table, None)
         if tpath is None:
@@ -317,5 +319,6 @@ def replay(
             report["determinism"] = det
     if recue_table is not None:
         report["recue"] = recue(d, Path(recue_table), rate)
-    report["audit_time_s"] = round(time.perf_counter() - t0, 3)
+    report["determinism_time_s"] = round(time.perf_counter() - t1, 3)
+    report["total_time_s"] = round(time.perf_counter() - t0, 3)
     return report

@@ -23,6 +23,8 @@ from numpy.typing import NDArray
 
 F64 = NDArray[np.float64]
 
+SCORE_VERTICES = 8  # vertices per region used to score candidate hyperplanes
+EXACT_CANDIDATES = 6  # best-scored candidates whose exact split is computed
 DUP_LIMIT = 1.5  # a split may list at most this times the node's regions on its two sides
 SIDE_TOL = 5e-10  # side-test margin (physical, unit-norm rows); < axis_table.INSIDE_TOL
 
@@ -44,7 +46,7 @@ def build_tree(
     facets: list[F64],
     vertices: list[F64 | None],
     *,
-    candidates: int = 48,
+    candidates: int = 400,
     seed: int = 0,
     max_depth: int = 64,
 ) -> Tree:
@@ -66,6 +68,17 @@ def build_tree(
     leaves: list[NDArray[np.int64]] = []
     leaf_depth: list[int] = []
 
+    # a few vertices per region (the extremes along random directions) score candidates
+    # cheaply; the exact extent over all vertices decides the chosen hyperplane
+    sub_v = np.zeros((n_regions, SCORE_VERTICES, n))
+    dirs = rng.normal(size=(n, SCORE_VERTICES // 2))
+    for r in range(n_regions):
+        if has_v[r]:
+            v = vlist[r]
+            proj = v @ dirs
+            pick_v = np.concatenate([proj.argmin(axis=0), proj.argmax(axis=0)])
+            sub_v[r] = v[pick_v]
+
     def extent(regs: NDArray[np.int64], h: F64) -> tuple[F64, F64]:
         """min and max of h·v over the vertices of each region: [len(regs), K]."""
         k = h.shape[0]
@@ -81,6 +94,19 @@ def build_tree(
             hi[withv] = np.maximum.reduceat(vals, starts, axis=0)
         return lo, hi
 
+    def approx_extent(regs: NDArray[np.int64], h: F64) -> tuple[F64, F64]:
+        vals = sub_v[regs] @ h[:, :n].T  # [regs, S, K]
+        lo, hi = vals.min(axis=1), vals.max(axis=1)
+        lo[~has_v[regs]] = -np.inf
+        hi[~has_v[regs]] = np.inf
+        return lo, hi
+
+    def sides(lo: F64, hi: F64, c: F64) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        left = lo < c[None, :] - SIDE_TOL
+        right = hi > c[None, :] + SIDE_TOL
+        thin = ~(left | right)  # within SIDE_TOL of the hyperplane: list on both sides
+        return left | thin, right | thin
+
     # iterative construction; each stack item: (regions, depth, parent, side)
     stack: list[tuple[NDArray[np.int64], int, int, int]] = [
         (np.arange(n_regions, dtype=np.int64), 0, -1, 0)
@@ -95,21 +121,20 @@ def build_tree(
                 if pool.shape[0] <= candidates
                 else pool[rng.choice(pool.shape[0], candidates, replace=False)]
             )
-            lo, hi = extent(regs, pick)
-            left = lo < pick[None, :, n] - SIDE_TOL
-            right = hi > pick[None, :, n] + SIDE_TOL
-            thin = ~(left | right)  # within SIDE_TOL of the hyperplane: list on both sides
-            left |= thin
-            right |= thin
+            n_here = regs.shape[0]
+            left, right = sides(*approx_extent(regs, pick), pick[:, n])
+            nl, nr = left.sum(axis=0), right.sum(axis=0)
+            score = np.maximum(nl, nr) * (2 * n_here + 1) + nl + nr
+            top = pick[np.argsort(score, kind="stable")[:EXACT_CANDIDATES]]
+            left, right = sides(*extent(regs, top), top[:, n])
             nl, nr = left.sum(axis=0), right.sum(axis=0)
             worst = np.maximum(nl, nr)
-            score = worst * (2 * regs.shape[0] + 1) + nl + nr
+            score = worst * (2 * n_here + 1) + nl + nr
             best = int(np.argmin(score))
             # progress: both sides smaller and bounded duplication (else the tree can grow
             # exponentially when every split only peels one region off)
-            n_here = regs.shape[0]
             if worst[best] < n_here and nl[best] + nr[best] <= DUP_LIMIT * n_here:
-                split = (pick[best], regs[left[:, best]], regs[right[:, best]])
+                split = (top[best], regs[left[:, best]], regs[right[:, best]])
         if split is None:
             code = -len(leaves) - 1
             leaves.append(regs)

@@ -4,14 +4,16 @@
 builds their tables in parallel (pure jobs: config in, table path out), then evaluates the
 explicit MPC on every drive (pure jobs) plus the classical washout of the base config as
 the reference. Per config: fidelity = mean over drives of ``rmse_sf / rmse_sf(washout)``
-(lower is better), worst ratio, and workspace use = the largest share of any linear or
-tilt limit used on any drive (surge/sway position and tilt). The Pareto front minimises
+(lower is better), worst ratio, and workspace use = the mean over drives of the largest
+share of the rail position limit used (surge or sway; the tilt is at its limit on every
+sustained drive for every tuning, so it does not discriminate). The Pareto front minimises
 both the mean ratio and the workspace use; configs with limit violations are never on it.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -79,11 +81,16 @@ def variants(
     return out
 
 
-def build_job(cfg: config.Config) -> str:
-    """Pure: the table of ``cfg`` (built into the cache if needed) -> its path."""
+def build_job(cfg: config.Config) -> str | None:
+    """Pure: build the table of ``cfg`` into the cache; None if fine, else the error."""
     from mca_server.build import cached_table_path
+    from mca_server.errors import McaError
 
-    return str(cached_table_path(cfg))
+    try:
+        cached_table_path(cfg)
+    except McaError as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return None
 
 
 @dataclass
@@ -94,6 +101,7 @@ class Point:
     workspace_use: float
     violations: float
     pareto: bool = False
+    error: str = ""  # why the table of this variant did not build
 
     def row(self) -> dict[str, object]:
         return dict(self.__dict__)
@@ -109,7 +117,15 @@ def sweep(
     ref_cfg = config.load(base) if base else config.default()
     n = workers or evaluate.default_workers()
     with ProcessPoolExecutor(max_workers=n) as pool:
-        list(pool.map(build_job, [c for _, c in cfgs] + [ref_cfg]))
+        errors = list(pool.map(build_job, [c for _, c in cfgs] + [ref_cfg]))
+    if errors[-1] is not None:
+        raise ConfigError(f"the base config's table does not build: {errors[-1]}")
+    failed = [
+        Point(label, math.nan, math.nan, math.nan, math.nan, error=err)
+        for (label, _), err in zip(cfgs, errors[:-1], strict=True)
+        if err is not None
+    ]
+    cfgs = [(label, c) for (label, c), err in zip(cfgs, errors[:-1], strict=True) if err is None]
     jobs = evaluate.make_jobs([("washout", ref_cfg)], drives, ["washout"])
     jobs += evaluate.make_jobs(cfgs, drives, ["mpc"])
     rows = evaluate.run_jobs(jobs, workers=n)
@@ -118,15 +134,14 @@ def sweep(
     for label, _ in cfgs:
         mine = [r for r in rows if r["config"] == label and r["algorithm"] == "mpc"]
         ratios = [evaluate.num(r, "rmse_sf") / max(ref[r["drive"]], 1e-12) for r in mine]
-        use = max(
-            max(evaluate.num(r, f"{a}.pos_use"), evaluate.num(r, f"{a}.tilt_use"))
-            for r in mine
-            for a in ("surge", "sway")
-        )
+        use = float(
+            np.mean([max(evaluate.num(r, "surge.pos_use"), evaluate.num(r, "sway.pos_use"))
+                     for r in mine])
+        )  # fmt: skip
         viol = sum(evaluate.num(r, "violations") for r in mine)
         points.append(Point(label, float(np.mean(ratios)), max(ratios), use, viol))
     mark_pareto(points)
-    return points
+    return points + failed
 
 
 def mark_pareto(points: Sequence[Point]) -> None:
@@ -144,9 +159,12 @@ def mark_pareto(points: Sequence[Point]) -> None:
 
 def format_points(points: Sequence[Point]) -> str:
     lines = [
-        f"{'':2}{'config':60} {'mean mpc/washout':>17} {'worst':>7} {'workspace':>9} {'viol':>5}"
+        f"{'':2}{'config':60} {'mean mpc/washout':>17} {'worst':>7} {'rail use':>9} {'viol':>5}"
     ]
-    for p in sorted(points, key=lambda p: p.mean_ratio):
+    for p in sorted(points, key=lambda p: (p.error != "", p.mean_ratio)):
+        if p.error:
+            lines.append(f"  {p.label:60} table build failed: {p.error[:120]}")
+            continue
         lines.append(
             f"{'*' if p.pareto else ' ':2}{p.label:60} {p.mean_ratio:17.3f} {p.worst_ratio:7.3f} "
             f"{p.workspace_use:9.2f} {int(p.violations):5d}"

@@ -153,6 +153,20 @@ fn time_batches(calls: usize, mut f: impl FnMut(usize)) -> Vec<f64> {
     out
 }
 
+/// Mean ns per call of the best of `passes` passes over all `count` points: robust to the
+/// process being descheduled on a shared machine (reported as such, next to the mean).
+fn best_pass_mean(count: usize, passes: usize, mut f: impl FnMut(usize)) -> f64 {
+    (0..passes)
+        .map(|_| {
+            let t0 = Instant::now();
+            for i in 0..count {
+                f(i);
+            }
+            t0.elapsed().as_nanos() as f64 / count as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 fn print_stats(what: &str, s: &Stats) {
     println!(
         "  {what:<34} mean {:>9.1}  p50 {:>9.1}  p99 {:>9.1}  p99.9 {:>9.1}  max {:>10.1}",
@@ -237,6 +251,15 @@ fn report_axis(ax: &AxisTable, points: &[f64], synthetic: bool) {
     let walk_batch = stats(time_batches(calls, |i| {
         black_box(ax.evaluate_into(black_box(step(i)), &mut u));
     }));
+    let best_uniform = best_pass_mean(count, 5, |i| {
+        black_box(ax.evaluate_into(black_box(theta(i)), &mut u));
+    });
+    let best_walk = best_pass_mean(count, 5, |i| {
+        black_box(ax.evaluate_into(black_box(step(i)), &mut u));
+    });
+    println!(
+        "  best-of-5-passes mean ns/call (robust to preemption): uniform {best_uniform:.1}, walk {best_walk:.1}"
+    );
     println!("  random walk: hyperplane tests per query mean {walk_tests:.2}");
     print_stats("walk: tree locate+law, ns/call", &walk_each);
     print_stats(

@@ -63,5 +63,6 @@ def run(args: argparse.Namespace) -> int:
             f"  re-cue with {report['recue']['table']}: tracking RMS logged {r['logged']}, "
             f"re-cued {r['recued']}"
         )
-    print(f"  audit time: {report['audit_time_s']} s")
+    print(f"  time: audit {report['audit_time_s']} s, determinism/re-cue "
+          f"{report['determinism_time_s']} s")  # fmt: skip
     return 0

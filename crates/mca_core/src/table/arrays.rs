@@ -1,0 +1,175 @@
+//! Reading the arrays of one axis out of the payload: dtype, shape, alignment, bounds,
+//! finiteness and overlap checks.
+
+use std::collections::BTreeMap;
+
+use super::meta::ArrayMeta;
+use crate::CoreError;
+
+/// Reads the arrays of one axis out of the payload, checking dtype, shape, alignment, bounds
+/// and finiteness.
+pub(super) struct ArrayReader<'a> {
+    pub(super) axis: &'a str,
+    pub(super) arrays: &'a BTreeMap<String, ArrayMeta>,
+    pub(super) payload: &'a [u8],
+}
+
+const REQUIRED: [(&str, &str); 17] = [
+    ("H", "f64"),
+    ("F", "f64"),
+    ("f", "f64"),
+    ("A", "f64"),
+    ("b", "f64"),
+    ("S", "f64"),
+    ("theta_min", "f64"),
+    ("theta_max", "f64"),
+    ("region_facet_offsets", "u32"),
+    ("facets", "f64"),
+    ("laws", "f64"),
+    ("region_active_offsets", "u32"),
+    ("active", "u32"),
+    ("tree_hyperplanes", "f64"),
+    ("tree_children", "i32"),
+    ("leaf_offsets", "u32"),
+    ("leaf_regions", "u32"),
+];
+
+impl<'a> ArrayReader<'a> {
+    fn bad(&self, name: &str, why: String) -> CoreError {
+        CoreError::BadArray {
+            axis: self.axis.into(),
+            name: name.into(),
+            why,
+        }
+    }
+
+    /// The bytes of array `name`; `want` is the expected shape (`None`: any length).
+    fn bytes(
+        &self,
+        name: &str,
+        dtype: &str,
+        elem: u64,
+        want: &[Option<usize>],
+    ) -> Result<&'a [u8], CoreError> {
+        let spec = self
+            .arrays
+            .get(name)
+            .ok_or_else(|| CoreError::MissingArray {
+                axis: self.axis.into(),
+                name: name.into(),
+            })?;
+        if spec.dtype != dtype {
+            return Err(self.bad(name, format!("dtype {:?}, expected {dtype:?}", spec.dtype)));
+        }
+        let shape_ok = spec.shape.len() == want.len()
+            && spec
+                .shape
+                .iter()
+                .zip(want)
+                .all(|(&s, w)| w.is_none_or(|w| s == w as u64));
+        if !shape_ok {
+            let want: Vec<String> = want
+                .iter()
+                .map(|w| w.map_or_else(|| "any".to_string(), |w| w.to_string()))
+                .collect();
+            return Err(self.bad(
+                name,
+                format!("shape {:?}, expected [{}]", spec.shape, want.join(", ")),
+            ));
+        }
+        if spec.offset % 8 != 0 {
+            return Err(self.bad(
+                name,
+                format!("offset {} is not a multiple of 8", spec.offset),
+            ));
+        }
+        let nbytes = spec
+            .shape
+            .iter()
+            .try_fold(elem, |acc, &d| acc.checked_mul(d));
+        let end = nbytes.and_then(|nb| spec.offset.checked_add(nb));
+        match end {
+            Some(end) if end <= self.payload.len() as u64 => {
+                Ok(&self.payload[spec.offset as usize..end as usize])
+            }
+            _ => Err(self.bad(
+                name,
+                format!(
+                    "offset {} + size out of bounds of the {}-byte payload",
+                    spec.offset,
+                    self.payload.len()
+                ),
+            )),
+        }
+    }
+
+    pub(super) fn f64s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<f64>, CoreError> {
+        let raw = self.bytes(name, "f64", 8, want)?;
+        let values: Vec<f64> = raw
+            .chunks_exact(8)
+            .map(|c| {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(c);
+                f64::from_le_bytes(b)
+            })
+            .collect();
+        if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+            return Err(CoreError::NonFinite {
+                axis: self.axis.into(),
+                name: name.into(),
+                index,
+            });
+        }
+        Ok(values)
+    }
+
+    pub(super) fn u32s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<u32>, CoreError> {
+        let raw = self.bytes(name, "u32", 4, want)?;
+        Ok(raw
+            .chunks_exact(4)
+            .map(|c| {
+                let mut b = [0u8; 4];
+                b.copy_from_slice(c);
+                u32::from_le_bytes(b)
+            })
+            .collect())
+    }
+
+    pub(super) fn i32s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<i32>, CoreError> {
+        let raw = self.bytes(name, "i32", 4, want)?;
+        Ok(raw
+            .chunks_exact(4)
+            .map(|c| {
+                let mut b = [0u8; 4];
+                b.copy_from_slice(c);
+                i32::from_le_bytes(b)
+            })
+            .collect())
+    }
+
+    /// No two required (non-empty) arrays share a byte. Call after every array was read.
+    pub(super) fn check_overlap(&self) -> Result<(), CoreError> {
+        let mut spans: Vec<(u64, u64, &str)> = Vec::with_capacity(REQUIRED.len());
+        for (name, dtype) in REQUIRED {
+            let Some(spec) = self.arrays.get(name) else {
+                continue;
+            };
+            let elem = if dtype == "f64" { 8 } else { 4 };
+            // Reading succeeded, so the size does not overflow.
+            let nbytes: u64 = spec.shape.iter().product::<u64>() * elem;
+            if nbytes > 0 {
+                spans.push((spec.offset, spec.offset + nbytes, name));
+            }
+        }
+        spans.sort_unstable();
+        for pair in spans.windows(2) {
+            if pair[1].0 < pair[0].1 {
+                return Err(self.bad(
+                    pair[1].2,
+                    format!("overlaps array '{}' in the payload", pair[0].2),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
