@@ -1,8 +1,8 @@
 """The Rust core through its bindings: same answers as the Python reference, errors mapped.
 
 Rust (`_core.Table.evaluate_many`) and Python (`AxisTable.locate` / `law_at`) evaluate the same
-table file at 10 000 seeded random points per axis: same region, same inside flag, same law
-value to 1e-12. Tables: every golden file the Rust reader accepts, hand-made grid tables
+table file at 10 000 seeded random points per axis: same region, same inside flag, bit-identical
+law value. Tables: every golden file the Rust reader accepts, hand-made grid tables
 (tree descent + candidate scan + fallback through a hole), and the default config's 2-DOF
 table from the build cache.
 """
@@ -40,9 +40,8 @@ def _compare(path: Path, seed: int) -> int:
         for k in range(N_POINTS):
             py_region, py_inside = axis.locate(thetas[k])
             assert (int(region[k]), bool(inside[k])) == (py_region, py_inside), (axis.name, k)
-            np.testing.assert_allclose(
-                u[k], axis.law_at(py_region, thetas[k]), rtol=1e-12, atol=1e-12
-            )
+            # Both sides sum left to right without FMA (axis_table.dot_rows): bit-identical.
+            np.testing.assert_array_equal(u[k], axis.law_at(py_region, thetas[k]))
         # The single-point entry points agree with the batch one.
         for k in range(0, N_POINTS, 997):
             assert rust.locate(axis.name, thetas[k])[:2] == (int(region[k]), bool(inside[k]))

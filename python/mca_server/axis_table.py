@@ -42,6 +42,19 @@ ARRAY_FIELDS: tuple[tuple[str, str], ...] = (
 )
 
 
+def dot_rows(rows: F64, theta: F64) -> F64:
+    """``rows[:, :n] @ theta`` summed left to right without FMA, exactly as the Rust core.
+
+    numpy's ``@`` goes through BLAS kernels whose summation order and FMA use depend on the
+    CPU, so it is not bit-reproducible; this sequential form is, and it matches
+    ``mca_core::locate`` bit for bit.
+    """
+    s = rows[:, 0] * theta[0]
+    for i in range(1, theta.shape[0]):
+        s = s + rows[:, i] * theta[i]
+    return np.asarray(s, dtype=np.float64)
+
+
 @dataclass
 class AxisTable:
     """One axis of a region table. See docs/table-format.md for every field."""
@@ -121,7 +134,7 @@ class AxisTable:
         n = self.n_theta
         while True:
             row = self.tree_hyperplanes[node]
-            go_left = float(row[:n] @ theta) <= row[n]
+            go_left = float(dot_rows(row[None, :n], theta)[0]) <= row[n]
             child = int(self.tree_children[node, 0 if go_left else 1])
             if child < 0:
                 return -child - 1
@@ -135,7 +148,7 @@ class AxisTable:
         best, best_violation = -1, np.inf
         for r in self.leaf_regions[self.leaf_offsets[leaf] : self.leaf_offsets[leaf + 1]]:
             rows = self.region_facets(int(r))
-            violation = float(np.max(rows[:, :n] @ theta - rows[:, n])) if len(rows) else 0.0
+            violation = float(np.max(dot_rows(rows, theta) - rows[:, n])) if len(rows) else -np.inf
             if violation <= INSIDE_TOL:
                 return int(r), True
             if violation < best_violation:
@@ -145,7 +158,7 @@ class AxisTable:
     def law_at(self, region: int, theta: F64) -> F64:
         law = self.laws[region]
         n = self.n_theta
-        return np.asarray(law[:, :n] @ theta + law[:, n], dtype=np.float64)
+        return np.asarray(dot_rows(law, theta) + law[:, n], dtype=np.float64)
 
     def evaluate(self, theta: F64) -> F64 | None:
         """First move ``u*(θ)``, or ``None`` where the mp-QP is infeasible (outside all regions)."""

@@ -178,7 +178,23 @@ def polish(H: F64, q: F64, A: F64, b: F64, res: QpResult, tol: float = 1e-9) -> 
         out = kkt_certify(H, q, A, b, act, tol)
         if out is not None:
             return out
+    # near-degenerate points: every subset (up to n rows) of the nearly active rows
+    from itertools import combinations
+
+    near = [int(i) for i in np.argsort(s)[:POLISH_NEAR] if s[i] < 1e-2 * scale]
+    for size in range(1, min(len(near), H.shape[0]) + 1):
+        for combo in combinations(near, size):
+            key = tuple(sorted(combo))
+            if key in tried:
+                continue
+            tried.add(key)
+            out = kkt_certify(H, q, A, b, np.array(key, dtype=np.int64), tol)
+            if out is not None:
+                return out
     return None
+
+
+POLISH_NEAR = 8  # nearly active rows whose subsets the polish tries as a last resort
 
 
 def kkt_certify(

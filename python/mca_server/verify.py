@@ -3,8 +3,9 @@
 At ``n_points`` seeded uniform random θ in the box plus every region's Chebyshev centre:
 
 * the QP ``min ½zᵀHz + (Fθ+f)ᵀz s.t. Az ≤ b + Sθ`` is solved with Clarabel (default
-  tolerances, then 1e-12 if the polish fails), and the solution is polished by its KKT system (``qp.polish``; the active set
-  comes from Clarabel's multipliers/slacks, not from the table) and certified;
+  tolerances, then 1e-12 if the polish fails), and the solution is polished by its KKT
+  system (``qp.polish``; the active set comes from Clarabel's multipliers/slacks, not from
+  the table) and certified;
 * where Clarabel finds the QP feasible, ``AxisTable.evaluate(θ)`` must return a first move
   within ``REL_TOL`` of Clarabel's: ``max_i |u_i − u*_i| / u_scale_i ≤ REL_TOL`` with
   ``u_scale_i = max(1, |u*_i|, input limit i)`` — relative to the input range;

@@ -16,6 +16,9 @@
 //!   a full queue drops the record and counts it, the tick does not wait;
 //! - **events** (tick → consumer): input verdicts, request verdicts, state changes.
 //!
+//! **Phase**: with `phase_lock` the grid slews (≤ 20 µs per tick) until inputs arrive
+//! ~125 µs before the tick start (see [`phase`]); [`Engine::shift_phase`] moves it by hand.
+//!
 //! A consumer blocked in [`Engine::wait`] is woken by `Thread::unpark` (a futex on Linux)
 //! right after the record is queued. The wake-up handshake is the store-buffering pattern with
 //! `SeqCst` fences on both sides, so a wake-up is never lost.
@@ -31,6 +34,10 @@ use crate::cueing::Cueing;
 use crate::sample::{Counters, InputVerdict, PlatformCommand, TickInfo, VehicleSample};
 use crate::supervisor::{ControlRequest, SupervisorState};
 use crate::CoreError;
+
+pub mod phase;
+pub use phase::PhaseLockState;
+use phase::PhaseLock;
 
 /// A thread that falls this many periods behind its grid re-anchors the grid (counted).
 pub const RESYNC_TICKS: u64 = 100;
@@ -57,6 +64,8 @@ pub struct EngineConfig {
     pub realtime_priority: i32,
     /// Capacity of the input queue, the record queue and the event queue (each).
     pub queue_capacity: usize,
+    /// Slew the grid so that inputs arrive just before the tick start ([`phase`]).
+    pub phase_lock: bool,
 }
 
 impl Default for EngineConfig {
@@ -66,6 +75,7 @@ impl Default for EngineConfig {
             spin_us: 100.0,
             realtime_priority: 0,
             queue_capacity: 65536,
+            phase_lock: true,
         }
     }
 }
@@ -169,6 +179,12 @@ pub struct EngineStatus {
     pub events_dropped: u64,
     pub realtime: RealtimeStatus,
     pub period_ns: u64,
+    /// What the phase lock is doing.
+    pub phase_lock: PhaseLockState,
+    /// Its filtered lead, tick start − latest input receive (ns); None = no estimate yet.
+    pub phase_lead_ns: Option<i64>,
+    /// Sum of every grid move so far, by the lock and by [`Engine::shift_phase`] (ns).
+    pub phase_shift_ns: i64,
     /// The cueing counters as of the last tick.
     pub counters: Counters,
 }
@@ -199,6 +215,12 @@ struct Shared {
     /// i32::MIN = pending, 0 = not requested, 1 = applied, < 0 = −errno.
     realtime: AtomicI32,
     counters: Mutex<Counters>,
+    /// Manual grid move waiting for the next tick (ns).
+    pending_shift_ns: AtomicI64,
+    phase_state: AtomicU8,
+    /// i64::MIN = no estimate.
+    phase_lead_ns: AtomicI64,
+    phase_shift_ns: AtomicI64,
 }
 
 const RT_PENDING: i32 = i32::MIN;
@@ -309,6 +331,10 @@ impl Engine {
             events_dropped: AtomicU64::new(0),
             realtime: AtomicI32::new(RT_PENDING),
             counters: Mutex::new(cueing.counters()),
+            pending_shift_ns: AtomicI64::new(0),
+            phase_state: AtomicU8::new(PhaseLock::new(config.phase_lock, period_ns).state().to_u8()),
+            phase_lead_ns: AtomicI64::new(i64::MIN),
+            phase_shift_ns: AtomicI64::new(0),
         });
         Ok(Engine {
             shared,
@@ -339,9 +365,14 @@ impl Engine {
         let spin_ns = (self.config.spin_us * 1e3).round() as u64;
         let priority = self.config.realtime_priority;
         let first_tick = self.shared.ticks.load(Ordering::SeqCst);
+        let lock = PhaseLock::new(self.config.phase_lock, period_ns);
         let spawned = std::thread::Builder::new()
             .name("mca-tick".into())
-            .spawn(move || tick_loop(cueing, &shared, period_ns, spin_ns, priority, first_tick));
+            .spawn(move || {
+                tick_loop(
+                    cueing, &shared, period_ns, spin_ns, priority, first_tick, lock,
+                )
+            });
         match spawned {
             Ok(handle) => {
                 *handle_slot = Some(handle);
@@ -399,6 +430,23 @@ impl Engine {
             return false;
         }
         true
+    }
+
+    /// Move the deadline grid by `delta_ns` (positive = later ticks), applied at the next
+    /// tick: that one interval becomes `period + delta`. `|delta| < period`, else an error.
+    /// Moves requested before the next tick add up (clamped to less than one period).
+    /// With the phase lock on, the lock pulls the phase back to its target afterwards.
+    pub fn shift_phase(&self, delta_ns: i64) -> Result<(), CoreError> {
+        if delta_ns.unsigned_abs() >= self.period_ns {
+            return Err(CoreError::InvalidRequest(format!(
+                "engine: |shift_phase delta| must be < the period ({} ns), got {delta_ns}",
+                self.period_ns
+            )));
+        }
+        self.shared
+            .pending_shift_ns
+            .fetch_add(delta_ns, Ordering::SeqCst);
+        Ok(())
     }
 
     /// Queue a control request for the next tick. False = queue full (dropped, counted).
@@ -508,6 +556,12 @@ impl Engine {
             events_dropped: s.events_dropped.load(Ordering::Relaxed),
             realtime,
             period_ns: self.period_ns,
+            phase_lock: PhaseLockState::from_u8(s.phase_state.load(Ordering::Relaxed)),
+            phase_lead_ns: match s.phase_lead_ns.load(Ordering::Relaxed) {
+                i64::MIN => None,
+                v => Some(v),
+            },
+            phase_shift_ns: s.phase_shift_ns.load(Ordering::Relaxed),
             counters,
         }
     }
@@ -528,6 +582,7 @@ fn tick_loop(
     spin_ns: u64,
     priority: i32,
     first_tick: u64,
+    mut lock: PhaseLock,
 ) -> Cueing {
     let rt = if priority > 0 {
         match os::set_fifo_priority(priority) {
@@ -545,6 +600,8 @@ fn tick_loop(
     let mut grid_index: u64 = 0;
     let mut last_state = cueing.state();
     let mut last_receive_ns: u64 = 0;
+    let mut phase_shift_ns: i64 = shared.phase_shift_ns.load(Ordering::Relaxed);
+    let max_shift_ns = period_ns.min(i64::MAX as u64) as i64 - 1;
     let mut max_lateness_ns: i64 = shared.max_lateness_ns.load(Ordering::Relaxed);
     let mut max_compute_ns: u64 = shared.max_compute_ns.load(Ordering::Relaxed);
 
@@ -578,6 +635,7 @@ fn tick_loop(
 
         // Inputs: those present now, in order (a flooding producer cannot stall the tick).
         let n_inputs = shared.inputs.len();
+        let mut new_receive_ns: Option<u64> = None;
         for _ in 0..n_inputs {
             let Some(incoming) = shared.inputs.pop() else {
                 break;
@@ -585,6 +643,7 @@ fn tick_loop(
             let verdict = cueing.push_input(&incoming.sample);
             if matches!(verdict, InputVerdict::Accepted) {
                 last_receive_ns = incoming.receive_ns;
+                new_receive_ns = Some(incoming.receive_ns);
             }
             shared.push_event(EngineEvent::Input {
                 seq: incoming.sample.seq,
@@ -644,12 +703,32 @@ fn tick_loop(
             *counters = cueing.counters();
         }
 
+        // Phase: the lock's slew plus any manual shift, applied to the next deadline.
+        let lead_ns = new_receive_ns.map(|r| start_ns as i64 - r as i64);
+        let manual_ns = shared
+            .pending_shift_ns
+            .swap(0, Ordering::SeqCst)
+            .clamp(-max_shift_ns, max_shift_ns);
+        lock.moved(manual_ns);
+        let slew_ns = lock.update(lead_ns);
+        let delta_ns = (manual_ns + slew_ns).clamp(-max_shift_ns, max_shift_ns);
+        if delta_ns != 0 {
+            grid_start_ns = grid_start_ns.saturating_add_signed(delta_ns);
+            phase_shift_ns = phase_shift_ns.saturating_add(delta_ns);
+            shared.phase_shift_ns.store(phase_shift_ns, Ordering::Relaxed);
+        }
+        shared.phase_state.store(lock.state().to_u8(), Ordering::Relaxed);
+        shared
+            .phase_lead_ns
+            .store(lock.lead_ns().unwrap_or(i64::MIN), Ordering::Relaxed);
+
         tick += 1;
         grid_index += 1;
         if end_ns > deadline_ns + RESYNC_TICKS * period_ns {
             grid_start_ns = end_ns + period_ns;
             grid_index = 0;
             shared.resyncs.fetch_add(1, Ordering::Relaxed);
+            lock.reset();
         }
     }
     if let Ok(mut counters) = shared.counters.lock() {
@@ -728,6 +807,7 @@ mod tests {
         let cueing = Cueing::new(&table, Algorithm::ClassicalWashout, 1e-3, true).expect("cueing");
         let config = EngineConfig {
             queue_capacity: capacity,
+            phase_lock: false,
             ..EngineConfig::default()
         };
         Engine::new(cueing, config).expect("engine")

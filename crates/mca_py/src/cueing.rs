@@ -13,7 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::errors::{input, to_py};
-use crate::{names, rows, table};
+use crate::{names, replay, rows, table};
 
 /// "accepted" or the rejection reason.
 fn verdict_name(v: InputVerdict) -> &'static str {
@@ -153,6 +153,34 @@ impl PyCueing {
         let m = out.len();
         let flat = out.into_flattened();
         let arr = Array2::from_shape_vec((m, 19), flat).map_err(|e| input(e.to_string()))?;
+        Ok(PyArray2::from_owned_array(py, arr))
+    }
+
+    /// Re-run a logged session in one call (GIL released): `n_ticks` ticks from this
+    /// Cueing's next tick; per tick its requests (refusals ignored), then its input rows
+    /// `[tick, seq, t, ax, ay, az, p, q, r]` (sorted by tick), then one tick → `(n_ticks, 19)`.
+    fn replay<'py>(
+        &mut self,
+        py: Python<'py>,
+        n_ticks: usize,
+        inputs: PyReadonlyArray2<'py, f64>,
+        requests: Vec<(i64, String)>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let first = self.cueing.counters().ticks;
+        let plan = replay::plan(first, n_ticks, &inputs, &requests)?;
+        drop(inputs);
+        let mut last = replay::Last {
+            command: self.command,
+            info: self.last_info,
+            verdict: self.last_verdict,
+        };
+        let cueing = &mut self.cueing;
+        let out = py.detach(|| replay::run(cueing, &plan, &mut last));
+        if n_ticks > 0 {
+            (self.command, self.last_info, self.last_verdict) =
+                (last.command, last.info, last.verdict);
+        }
+        let arr = Array2::from_shape_vec((n_ticks, 19), out).map_err(|e| input(e.to_string()))?;
         Ok(PyArray2::from_owned_array(py, arr))
     }
 

@@ -25,7 +25,8 @@ pub struct PyEngine {
 impl PyEngine {
     #[new]
     #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, spin_us = 100.0,
-                        realtime_priority = 0, queue_capacity = 65536, supervised = true))]
+                        realtime_priority = 0, queue_capacity = 65536, supervised = true,
+                        phase_lock = true))]
     fn new(
         table_path: PathBuf,
         algorithm: &str,
@@ -34,6 +35,7 @@ impl PyEngine {
         realtime_priority: i32,
         queue_capacity: usize,
         supervised: bool,
+        phase_lock: bool,
     ) -> PyResult<Self> {
         let algorithm = names::algorithm(algorithm)?;
         if !(tick_rate_hz.is_finite() && tick_rate_hz > 0.0) {
@@ -49,6 +51,7 @@ impl PyEngine {
             spin_us,
             realtime_priority,
             queue_capacity,
+            phase_lock,
         };
         let engine = Engine::new(cueing, config).map_err(to_py)?;
         Ok(PyEngine { engine })
@@ -79,6 +82,14 @@ impl PyEngine {
             angular_rate_rad_s: [p, q, r],
         };
         Ok(self.engine.push_input(sample))
+    }
+
+    /// Move the deadline grid by `delta_ns` (positive = later), applied at the next tick;
+    /// InputError unless |delta_ns| < period.
+    fn shift_phase(&self, delta_ns: i64) -> PyResult<()> {
+        self.engine
+            .shift_phase(delta_ns)
+            .map_err(|e| input(e.to_string()))
     }
 
     /// A control request, applied at the next tick (verdict as an event); when stopped,
@@ -182,6 +193,13 @@ impl PyEngine {
         d.set_item("realtime", rt)?;
         d.set_item("realtime_errno", errno)?;
         d.set_item("period_ns", s.period_ns)?;
+        d.set_item("phase_lock", s.phase_lock.name())?;
+        d.set_item("phase_lead_us", s.phase_lead_ns.map(|v| v as f64 / 1e3))?;
+        d.set_item("phase_shift_us", s.phase_shift_ns as f64 / 1e3)?;
+        d.set_item(
+            "phase_target_us",
+            mca_core::engine::phase::TARGET_LEAD_NS as f64 / 1e3,
+        )?;
         d.set_item("counters", rows::counters(py, &s.counters)?)?;
         Ok(d)
     }

@@ -8,6 +8,7 @@ mod cueing;
 mod engine;
 mod errors;
 mod names;
+mod replay;
 mod rows;
 mod table;
 

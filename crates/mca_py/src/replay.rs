@@ -1,0 +1,116 @@
+//! `Cueing.replay`: re-run a logged session tick by tick in one call, GIL released.
+//!
+//! Per tick, as the engine's tick loop: the control requests of that tick (a refusal is
+//! ignored, as the engine only reports it), then every input of that tick (`push_input`,
+//! in row order), then one tick. Arguments are checked before anything runs.
+
+use mca_core::cueing::{Cueing, MAX_DRIVE_TICKS};
+use mca_core::sample::{InputVerdict, PlatformCommand, TickInfo, VehicleSample};
+use mca_core::supervisor::ControlRequest;
+use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+
+use crate::cueing::sample_from;
+use crate::errors::input;
+use crate::names;
+
+/// Columns of one input row: `[tick, seq, t, ax, ay, az, p, q, r]`.
+pub const INPUT_WIDTH: usize = 9;
+
+/// A validated replay: inputs and requests as offsets from the first tick.
+pub struct Plan {
+    pub n_ticks: usize,
+    pub inputs: Vec<(usize, VehicleSample)>,
+    pub requests: Vec<(usize, ControlRequest)>,
+}
+
+/// `tick` as an offset into `[first, first + n_ticks)`, or an InputError naming `what`.
+fn offset(tick: f64, first: u64, n_ticks: usize, what: &str) -> PyResult<usize> {
+    let last = first as f64 + n_ticks as f64; // exclusive; exact below 2^53
+    if !(tick.is_finite() && tick.fract() == 0.0 && tick >= first as f64 && tick < last) {
+        return Err(input(format!(
+            "{what} tick {tick} is not an integer in [{first}, {last}) (the replay's ticks)"
+        )));
+    }
+    Ok((tick as u64 - first) as usize)
+}
+
+/// Check the arguments of `replay` against a Cueing whose next tick is `first`.
+pub fn plan(
+    first: u64,
+    n_ticks: usize,
+    inputs: &PyReadonlyArray2<'_, f64>,
+    requests: &[(i64, String)],
+) -> PyResult<Plan> {
+    if n_ticks > MAX_DRIVE_TICKS {
+        return Err(input(format!(
+            "n_ticks {n_ticks} exceeds the maximum {MAX_DRIVE_TICKS}"
+        )));
+    }
+    let shape = inputs.shape();
+    if shape.len() != 2 || shape[1] != INPUT_WIDTH {
+        return Err(input(format!(
+            "inputs must have shape (k, 9) [tick, seq, t, ax, ay, az, p, q, r], got {shape:?}"
+        )));
+    }
+    let flat = inputs
+        .as_slice()
+        .map_err(|_| input("inputs must be a C-contiguous float64 array"))?;
+    let mut rows = Vec::with_capacity(shape[0]);
+    for row in flat.chunks_exact(INPUT_WIDTH) {
+        let at = offset(row[0], first, n_ticks, "input")?;
+        if rows.last().is_some_and(|&(prev, _)| at < prev) {
+            return Err(input(format!(
+                "inputs must be sorted by tick: tick {} after a later one",
+                row[0]
+            )));
+        }
+        rows.push((at, sample_from(&row[1..])?));
+    }
+    let mut reqs = Vec::with_capacity(requests.len());
+    for (tick, name) in requests {
+        let at = offset(*tick as f64, first, n_ticks, "request")?;
+        reqs.push((at, names::request(name)?));
+    }
+    // Stable: requests of one tick keep their given order.
+    reqs.sort_by_key(|&(at, _)| at);
+    Ok(Plan {
+        n_ticks,
+        inputs: rows,
+        requests: reqs,
+    })
+}
+
+/// What the last tick of a replay left behind (for `last_tick` / `last_verdict`).
+pub struct Last {
+    pub command: PlatformCommand,
+    pub info: TickInfo,
+    pub verdict: Option<InputVerdict>,
+}
+
+/// Run the plan on `cueing`; the commands, row-major `(n_ticks, 19)`.
+pub fn run(cueing: &mut Cueing, plan: &Plan, last: &mut Last) -> Vec<f64> {
+    let mut out = vec![0.0; plan.n_ticks * 19];
+    let (mut i_in, mut i_req) = (0, 0);
+    for (k, row) in out.chunks_exact_mut(19).enumerate() {
+        while let Some(&(at, req)) = plan.requests.get(i_req) {
+            if at != k {
+                break;
+            }
+            // a refusal is an event in the engine, not an error: ignored here too
+            let _ = cueing.request(req);
+            i_req += 1;
+        }
+        last.verdict = None; // as `step(None)`: no sample in this tick
+        while let Some((at, sample)) = plan.inputs.get(i_in) {
+            if *at != k {
+                break;
+            }
+            last.verdict = Some(cueing.push_input(sample));
+            i_in += 1;
+        }
+        last.info = cueing.tick(&mut last.command);
+        row.copy_from_slice(&last.command.row);
+    }
+    out
+}
