@@ -37,7 +37,9 @@ def _collect(
 
 def test_engine_runs_at_1khz_and_loses_nothing(table: str) -> None:
     # SCHED_FIFO where permitted (root, CI), normal scheduling otherwise (reported in status).
-    engine = _core.Engine(table, tick_rate_hz=1000.0, spin_us=100.0, realtime_priority=10)
+    engine = _core.Engine(
+        table, tick_rate_hz=1000.0, spin_us=100.0, realtime_priority=10, phase_lock=False
+    )
     assert engine.state == "idle" and not engine.running
     parts: list[tuple[np.ndarray, np.ndarray]] = []
     events: list[dict[str, object]] = []

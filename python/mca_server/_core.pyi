@@ -106,6 +106,22 @@ class Cueing:
         rate → (m, 19) at the tick rate (zero-order hold, t from the first row's to the
         last's). A fresh offline run, independent of ``step``; GIL released; InputError if t
         does not increase."""
+    def replay(
+        self,
+        n_ticks: int,
+        inputs: NDArray[np.float64],
+        requests: Sequence[tuple[int, str]],
+    ) -> NDArray[np.float64]:
+        """Re-run a logged session in one call, GIL released: ``n_ticks`` ticks starting at
+        this Cueing's next tick ``t0 = counters["ticks"]``. ``inputs`` (k, 9) C-contiguous
+        float64 rows [tick, seq, t, ax, ay, az, p, q, r], sorted by tick (stable order within
+        a tick); ``requests`` (tick, "engage" | "park" | "estop" | "reset"). Per tick, as the
+        engine: that tick's requests in order (a refusal is ignored, as the engine only
+        reports it), then every input row of that tick (``push``), then one tick. Returns the
+        (n_ticks, 19) commands, equal bit for bit to the ``request``/``push``/``step`` loop.
+        InputError (before anything runs) for a tick outside [t0, t0 + n_ticks), unsorted
+        rows, a bad shape, seq or request name. Afterwards ``last_tick`` and
+        ``last_verdict`` describe the last tick."""
     def request(self, req: str) -> None:
         """``"engage"`` | ``"park"`` | ``"estop"`` | ``"reset"``; StateError if invalid now."""
     @property
@@ -134,7 +150,11 @@ class Engine:
     """The real-time tick thread (Rust, GIL-free): absolute deadlines, sleep then spin the
     last ``spin_us``, optional SCHED_FIFO (``realtime_priority`` 1..99; failure is reported
     in ``status()``, not raised). Inputs, requests, records and events cross in bounded
-    lock-free queues of ``queue_capacity``; the tick never blocks or allocates."""
+    lock-free queues of ``queue_capacity``; the tick never blocks or allocates.
+
+    ``phase_lock=True``: the grid slews by at most 20 µs per tick until the latest input
+    arrives ``phase_target_us`` (125 µs) before the tick start (filtered tick start − receive
+    time); without inputs for 100 ticks it holds the grid. State in ``status()``."""
 
     def __new__(
         cls,
@@ -145,6 +165,7 @@ class Engine:
         realtime_priority: int = 0,
         queue_capacity: int = 65536,
         supervised: bool = True,
+        phase_lock: bool = True,
     ) -> Self: ...
     def start(self) -> None:
         """Start the tick thread (StateError if it already runs)."""
@@ -154,6 +175,11 @@ class Engine:
         """Hand over one sample, values = [ax, ay, az, p, q, r]; stamped with the receive
         time (monotonic ns) here; never blocks. Every sample is validated in order at the
         next tick (verdict as an event). False = input queue full: dropped and counted."""
+    def shift_phase(self, delta_ns: int) -> None:
+        """Move the deadline grid by ``delta_ns`` (positive = later ticks), applied at the
+        next tick (that one interval is period + delta; no tick skipped or doubled).
+        InputError unless |delta_ns| < period; shifts before the next tick add up. With
+        ``phase_lock`` the lock pulls the phase back to its target afterwards."""
     def request(self, req: str) -> None:
         """Control request, applied at the next tick (verdict as an event); when stopped,
         applied at once (StateError if invalid in the current state)."""
@@ -170,7 +196,10 @@ class Engine:
         """running, state, ticks, late_ticks (> 1 period), missed_ticks (> 2 ms),
         max_lateness_us, max_compute_us, resyncs, inputs_received, inputs_dropped,
         requests_dropped, records_dropped, events_dropped, realtime ("not_requested" |
-        "applied" | "failed" | "pending"), realtime_errno, period_ns, counters (dict)."""
+        "applied" | "failed" | "pending"), realtime_errno, period_ns, phase_lock ("off" |
+        "searching" | "slewing" | "locked" | "holding"), phase_lead_us (filtered tick start −
+        latest input receive, None before any input), phase_shift_us (sum of all grid moves),
+        phase_target_us, counters (dict)."""
     @property
     def state(self) -> str:
         """Supervisor state as of the last tick."""

@@ -73,7 +73,7 @@ _CUEING_COMMON = {
 _CUEING_TILT = {
     "tilt_braking_time_s": Key(1.0, 0.05, 10.0, "s", "braking time of the tilt condition"),
     "tilt_braking_decel": Key(
-        5.0, 0.01, 3600.0, "deg/s^2", "u_thd of the tilt braking law", degrees=True
+        11.0, 0.01, 3600.0, "deg/s^2", "u_thd of the tilt braking law", degrees=True
     ),
     "tilt_rate_time_constant_s": Key(0.2, 0.01, 10.0, "s", "T_v of the tilt-rate limit law"),
 }
@@ -119,8 +119,9 @@ _SERVICE = {
 
 # Per-axis defaults that differ from _CUEING_COMMON.
 _AXIS_DEFAULTS: dict[str, dict[str, Any]] = {
-    "surge": {"model": "2dof"},
-    "sway": {"model": "2dof"},
+    # braking_decel / T_v tuned with `mca tune` over the built-in drives (docs/fidelity.md).
+    "surge": {"model": "2dof", "braking_decel": 5.0, "velocity_time_constant_s": 0.1},
+    "sway": {"model": "2dof", "braking_decel": 5.0, "velocity_time_constant_s": 0.1},
     "heave": {"model": "1dof", "reference_limit": 4.0, "braking_time_s": 0.5, "braking_decel": 0.5},
     "yaw": {
         "model": "1dof",

@@ -218,10 +218,9 @@ def kkt_certify(
     if not regular:  # dependent active rows (LICQ fails): z is still unique
         sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
     x = sol[:n]
-    scale = 1.0 + float(np.max(np.abs(b)))
+    row_tol = tol * (1.0 + np.abs(b))  # per row: a large rhs elsewhere must not loosen it
     slack = b - A @ x
-    eq_err = float(np.max(np.abs(slack[act]))) if k else 0.0
-    if np.min(slack) < -tol * scale or eq_err > tol * scale:
+    if np.any(slack < -row_tol) or (k and np.any(np.abs(slack[act]) > row_tol[act])):
         return None
     grad = H @ x + q
     lam = np.zeros(A.shape[0])

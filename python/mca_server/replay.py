@@ -211,10 +211,17 @@ def rerun(d: Decoded, table_path: Path, rate_hz: float, algorithm: str = "mpc") 
     applied = inp["applied_tick"].astype(np.int64)
     if np.any(np.diff(applied) < 0):
         raise LogError("inputs in the log are not in the order the core applied them")
-    rows = np.column_stack(
+    rows_np = np.column_stack(
         [inp["seq"].astype(np.float64), inp["stamp_ns"] * 1e-9, inp["specific_force"],
          inp["angular_rate"]]
-    ).tolist()  # fmt: skip
+    )  # fmt: skip
+    if hasattr(cue, "replay"):  # bulk re-run in the core, GIL released (same semantics)
+        keep = (applied >= first) & (applied <= last)
+        table = np.column_stack([(applied[keep] - first).astype(np.float64), rows_np[keep]])
+        bulk_reqs = [(k - first, r) for k in sorted(requests) if first <= k <= last
+                for r in requests[k]]  # fmt: skip
+        return np.asarray(cue.replay(last - first + 1, np.ascontiguousarray(table), bulk_reqs))
+    rows = rows_np.tolist()
     ks = np.arange(first, last + 2)
     bounds = np.searchsorted(applied, ks).tolist()
     push = getattr(cue, "push", None)

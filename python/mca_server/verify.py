@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from mca_server.axis_table import AxisTable
 from mca_server.errors import BuildError
-from mca_server.qp import QpSolver, polish, solve_lp
+from mca_server.qp import QpSolver, kkt_certify, polish, solve_lp
 
 F64 = NDArray[np.float64]
 
@@ -40,8 +40,9 @@ class VerifyReport:
     feasible: int = 0
     infeasible: int = 0
     band: int = 0  # feasibility disagreements inside the boundary band
-    polished: int = 0  # Clarabel solutions certified by the KKT polish
+    polished: int = 0  # comparisons against a KKT-certified optimum (incl. the next-but-one)
     unpolished: int = 0  # compared with Clarabel's raw solution
+    certified_by_table_active_set: int = 0  # polish failed; table's active set KKT-certified
     max_error: float = 0.0  # max scaled error against the (polished) Clarabel solution
     max_raw_error: float = 0.0  # the same against Clarabel's raw interior-point solution
     time_s: float = 0.0
@@ -55,6 +56,7 @@ class VerifyReport:
             "verify_band": self.band,
             "verify_polished": self.polished,
             "verify_unpolished": self.unpolished,
+            "verify_certified_by_table_active_set": self.certified_by_table_active_set,
             "verify_max_error": self.max_error,
             "verify_max_raw_error": self.max_raw_error,
             "verify_time_s": self.time_s,
@@ -118,6 +120,15 @@ def verify_table(
                     "but the table says infeasible"
                 )
                 continue
+            if pol is None:
+                # Clarabel's point is too inexact to guess the active set: certify the table's
+                # active set at θ with the KKT conditions instead (an independent proof of
+                # optimality from the QP data; the stored law is still compared against it)
+                region, _ = table.locate(theta)
+                act = np.array(table.region_active_set(region), dtype=np.int64)
+                pol = kkt_certify(table.H, q, table.A, rhs, act)
+                if pol is not None:
+                    rep.certified_by_table_active_set += 1
             u_raw = res.x[: table.n_u]
             scale = np.maximum.reduce([np.ones(table.n_u), np.abs(u_raw), scale_u])
             raw_err = float(np.max(np.abs(u_tab - u_raw) / scale))

@@ -36,8 +36,8 @@ use crate::supervisor::{ControlRequest, SupervisorState};
 use crate::CoreError;
 
 pub mod phase;
-pub use phase::PhaseLockState;
 use phase::PhaseLock;
+pub use phase::PhaseLockState;
 
 /// A thread that falls this many periods behind its grid re-anchors the grid (counted).
 pub const RESYNC_TICKS: u64 = 100;
@@ -332,7 +332,9 @@ impl Engine {
             realtime: AtomicI32::new(RT_PENDING),
             counters: Mutex::new(cueing.counters()),
             pending_shift_ns: AtomicI64::new(0),
-            phase_state: AtomicU8::new(PhaseLock::new(config.phase_lock, period_ns).state().to_u8()),
+            phase_state: AtomicU8::new(
+                PhaseLock::new(config.phase_lock, period_ns).state().to_u8(),
+            ),
             phase_lead_ns: AtomicI64::new(i64::MIN),
             phase_shift_ns: AtomicI64::new(0),
         });
@@ -715,9 +717,13 @@ fn tick_loop(
         if delta_ns != 0 {
             grid_start_ns = grid_start_ns.saturating_add_signed(delta_ns);
             phase_shift_ns = phase_shift_ns.saturating_add(delta_ns);
-            shared.phase_shift_ns.store(phase_shift_ns, Ordering::Relaxed);
+            shared
+                .phase_shift_ns
+                .store(phase_shift_ns, Ordering::Relaxed);
         }
-        shared.phase_state.store(lock.state().to_u8(), Ordering::Relaxed);
+        shared
+            .phase_state
+            .store(lock.state().to_u8(), Ordering::Relaxed);
         shared
             .phase_lead_ns
             .store(lock.lead_ns().unwrap_or(i64::MIN), Ordering::Relaxed);

@@ -27,6 +27,7 @@ impl PyEngine {
     #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, spin_us = 100.0,
                         realtime_priority = 0, queue_capacity = 65536, supervised = true,
                         phase_lock = true))]
+    #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         table_path: PathBuf,
         algorithm: &str,

@@ -123,9 +123,9 @@ impl PhaseLock {
         self.state
     }
 
-    /// The filtered lead (ns), None before the first measurement.
+    /// The filtered lead in `[0, period)` (ns), None before the first measurement.
     pub fn lead_ns(&self) -> Option<i64> {
-        (self.samples > 0).then_some(self.lead_ns)
+        (self.samples > 0).then_some(self.lead_ns.rem_euclid(self.period_ns))
     }
 
     /// Forget the estimate (the grid was re-anchored).
@@ -155,10 +155,8 @@ impl PhaseLock {
                     self.lead_ns = lead;
                 } else {
                     let innovation = wrap(lead - self.lead_ns, self.period_ns);
-                    self.lead_ns = wrap(
-                        self.lead_ns + (innovation >> FILTER_SHIFT),
-                        self.period_ns,
-                    );
+                    self.lead_ns =
+                        wrap(self.lead_ns + (innovation >> FILTER_SHIFT), self.period_ns);
                 }
                 self.samples = self.samples.saturating_add(1);
             }
@@ -217,7 +215,9 @@ mod tests {
     /// moves, and holds when the sender stops.
     #[test]
     fn converges_from_any_phase_with_bounded_moves() {
-        for phase in [0, 1_000, 130_000, 400_000, 499_000, 501_000, 700_000, 999_000] {
+        for phase in [
+            0, 1_000, 130_000, 400_000, 499_000, 501_000, 700_000, 999_000,
+        ] {
             let mut lock = PhaseLock::new(true, P as u64);
             let mut grid = 0i64; // tick k starts at grid + k·P; sample k arrives at phase + k·P
             for k in 0..2_000i64 {
@@ -230,7 +230,10 @@ mod tests {
             }
             assert_eq!(lock.state(), PhaseLockState::Locked, "phase {phase}");
             let lead = lock.lead_ns().expect("estimate");
-            assert!((lead - TARGET_LEAD_NS).abs() <= LOCK_WINDOW_NS, "phase {phase}: {lead}");
+            assert!(
+                (lead - TARGET_LEAD_NS).abs() <= LOCK_WINDOW_NS,
+                "phase {phase}: {lead}"
+            );
             for _ in 0..HOLD_TICKS {
                 assert_eq!(lock.update(None), 0);
             }

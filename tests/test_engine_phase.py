@@ -1,0 +1,158 @@
+"""Input-synchronised tick phase of the real Engine at 1 kHz: a Python thread sends a sample
+every 1 ms on its own absolute grid, placed at a chosen phase of the engine's grid. The
+automatic lock slews the engine's grid until samples arrive ~125 µs before the tick start;
+``shift_phase`` moves the grid by hand. The tick count always follows the wall clock.
+Assertions are loose: the machine is shared and Python's sleep jitters by tens of µs."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mca_server import _core, errors
+
+TABLE = str(Path(__file__).parent / "golden" / "heave_small.mcat")
+G = 9.80665
+PERIOD_NS = 1_000_000
+MAX_SLEW_NS = 20_000
+COL = {name: i for i, name in enumerate(_core.TICK_COLUMNS)}
+
+
+class Feeder:
+    """Pushes one sample per period at ``first_ns + k · period`` (sleep to the grid point)."""
+
+    def __init__(self, engine: _core.Engine, first_ns: int) -> None:
+        self.engine, self.first_ns = engine, first_ns
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.sent = 0
+
+    def _run(self) -> None:
+        k = 0
+        while not self.stop.is_set():
+            due = self.first_ns + k * PERIOD_NS
+            wait_ns = due - time.monotonic_ns()
+            if wait_ns > 0:
+                time.sleep(wait_ns * 1e-9)
+            k += 1
+            self.sent += 1
+            self.engine.push_input(k, k * 1e-3, [0.0, 0.0, G, 0.0, 0.0, 0.0])
+
+    def __enter__(self) -> Feeder:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.stop.set()
+        self.thread.join()
+
+
+def _ticks(engine: _core.Engine) -> np.ndarray:
+    _, ticks, _ = engine.drain()
+    return ticks
+
+
+def _leads_us(ticks: np.ndarray) -> np.ndarray:
+    """tick start − receive of the newest sample, on ticks that took a new sample (µs)."""
+    recv = ticks[:, COL["input_receive_ns"]]
+    new = np.r_[False, np.diff(recv) != 0] & (recv > 0)
+    leads: np.ndarray = (ticks[new, COL["start_ns"]] - recv[new]) / 1e3
+    return leads
+
+
+def _started(phase_lock: bool) -> tuple[_core.Engine, int]:
+    """A running engine and the deadline of its first tick (ns)."""
+    engine = _core.Engine(TABLE, spin_us=100.0, phase_lock=phase_lock)
+    engine.start()
+    assert engine.wait(1.0)
+    first = _ticks(engine)
+    return engine, int(first[0, COL["deadline_ns"]])
+
+
+def _check_grid(ticks: np.ndarray, wall_s: float) -> np.ndarray:
+    """No tick skipped or doubled; returns the deadline steps minus the period (ns)."""
+    n = len(ticks)
+    np.testing.assert_array_equal(np.diff(ticks[:, COL["tick"]]), np.ones(n - 1))
+    steps = np.diff(ticks[:, COL["deadline_ns"]]) - PERIOD_NS
+    assert np.all(steps > -PERIOD_NS)  # strictly increasing deadlines
+    assert abs(n - 1000 * wall_s) < 0.1 * 1000 * wall_s, (n, wall_s)
+    return steps
+
+
+def test_the_lock_pulls_inputs_to_just_before_the_tick() -> None:
+    engine, d0 = _started(phase_lock=True)
+    try:
+        # samples 400 µs after a deadline: without the lock they would wait ~600 µs
+        t0 = time.monotonic()
+        with Feeder(engine, d0 + 20 * PERIOD_NS + 400_000):
+            time.sleep(1.2)
+            status = engine.status()
+        wall_s = time.monotonic() - t0
+        engine.stop()
+        ticks = _ticks(engine)
+    finally:
+        engine.stop()
+    steps = _check_grid(ticks, wall_s)
+    if status["resyncs"] == 0:
+        assert np.all(np.abs(steps) <= MAX_SLEW_NS)  # every move of the lock is a slew
+    leads = _leads_us(ticks)
+    early, late = leads[:15], leads[len(leads) // 2 :]
+    assert np.median(early) > 400.0, np.median(early)  # the starting phase was off target
+    assert 60.0 <= np.median(late) <= 250.0, np.median(late)
+    assert np.mean((late >= 25.0) & (late <= 350.0)) > 0.7
+    assert status["phase_lock"] in ("locked", "slewing")
+    assert status["phase_target_us"] == 125.0
+    assert isinstance(status["phase_lead_us"], float)
+    assert -600.0 < float(status["phase_shift_us"]) < -350.0  # moved ~475 µs earlier
+
+
+def test_shift_phase_moves_the_grid_and_the_lock_holds_without_inputs() -> None:
+    engine, d0 = _started(phase_lock=False)
+    try:
+        with pytest.raises(errors.InputError):
+            engine.shift_phase(PERIOD_NS)
+        with pytest.raises(errors.InputError):
+            engine.shift_phase(-PERIOD_NS - 5)
+        t0 = time.monotonic()
+        with Feeder(engine, d0 + 20 * PERIOD_NS + 400_000):
+            time.sleep(0.4)
+            before = _ticks(engine)
+            engine.shift_phase(-300_000)  # ticks 300 µs earlier: samples wait 300 µs less
+            time.sleep(0.4)
+            after = _ticks(engine)
+            status = engine.status()
+        wall_s = time.monotonic() - t0
+        engine.stop()
+        rest = _ticks(engine)
+    finally:
+        engine.stop()
+    ticks = np.concatenate([before, after, rest])
+    steps = _check_grid(ticks, wall_s)
+    if status["resyncs"] == 0:
+        assert sorted(set(steps.tolist())) == [-300_000.0, 0.0]  # one move, exactly
+    assert status["phase_lock"] == "off" and status["phase_shift_us"] == -300.0
+    moved = np.median(_leads_us(after)[50:]) - np.median(_leads_us(before)[50:])
+    assert -380.0 < moved < -220.0, moved
+
+
+def test_the_lock_keeps_the_grid_when_inputs_stop() -> None:
+    engine, d0 = _started(phase_lock=True)
+    try:
+        with Feeder(engine, d0 + 20 * PERIOD_NS + 700_000):
+            time.sleep(0.5)
+        time.sleep(0.15)  # > 100 ticks without a sample: holding from now on
+        shift_us = engine.status()["phase_shift_us"]
+        time.sleep(0.3)
+        status = engine.status()
+        engine.stop()
+        ticks = _ticks(engine)
+    finally:
+        engine.stop()
+    assert status["phase_lock"] == "holding"
+    assert status["phase_shift_us"] == shift_us  # no move after the inputs stopped
+    assert shift_us != 0.0
+    np.testing.assert_array_equal(np.diff(ticks[:, COL["tick"]]), np.ones(len(ticks) - 1))
