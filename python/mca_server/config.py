@@ -97,7 +97,7 @@ _WASHOUT = {
     "rate_omega_rad_s": Key(0.2, 0.0, 100.0, "rad/s", "omega_b of the yaw-rate high-pass"),
 }
 _SUPERVISOR = {
-    "stale_timeout_s": Key(0.03, 0.002, 10.0, "s", "input older than this -> soft stop"),
+    "stale_timeout_s": Key(0.05, 0.002, 10.0, "s", "input older than this -> soft stop"),
     "engage_time_s": Key(2.0, 0.05, 60.0, "s", "duration of the engage ramp"),
     "park_time_s": Key(4.0, 0.05, 120.0, "s", "upper bound on the parking manoeuvre"),
     "max_specific_force_m_s2": Key(30.0, 1.0, 1000.0, "m/s^2", "|input| above -> rejected"),

@@ -2,8 +2,9 @@
 
 1. builds (or loads from the cache) the default table;
 2. starts ``mca serve`` as its own process (own Zenoh session, loopback, a free port);
-3. in this process, with its own Zenoh session, publishes the ISO 3888-1 double lane change
-   at 1 kHz: a lead-in at rest, ``engage``, the manoeuvre, a short hold, ``park``;
+3. starts ``mca sim`` as a process of its own, which publishes the ISO 3888-1 double lane
+   change at 1 kHz (a lead-in at rest, the manoeuvre, a short hold); this process engages
+   once the samples flow and parks after the drive;
 4. stops the server (SIGTERM: the MCAP log ``DIR/demo.mcap`` is finished);
 5. runs the replay audit (latency, late ticks, losses, limits, determinism);
 6. compares the fidelity with the classical washout (offline cueing of the same drive);
@@ -17,7 +18,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -30,7 +30,6 @@ from mca_server import metrics, protocol, scenarios
 from mca_server.errors import McaError
 from mca_server.keys import RigKeys
 from mca_server.replay import decode, replay
-from mca_server.sim import publish_drive
 from mca_server.zenoh_config import client_config
 
 DRIVE = "double_lane_change"
@@ -50,6 +49,22 @@ def _control(session: zenoh.Session, keys: RigKeys, req: str) -> dict[str, Any]:
     r = replies[0]
     body = r.ok.payload if r.ok is not None else r.err.payload  # type: ignore[union-attr]
     return dict(json.loads(body.to_string()), ok=r.ok is not None)
+
+
+def _wait_inputs(session: zenoh.Session, keys: RigKeys, timeout_s: float) -> None:
+    """Wait until the server reports accepted vehicle-motion samples (in its status)."""
+    sub = session.declare_subscriber(keys.status, zenoh.handlers.RingChannel(16))
+    deadline = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < deadline:
+            s = sub.try_recv()
+            if s is None:
+                time.sleep(0.01)
+            elif json.loads(s.payload.to_string())["counters"]["accepted"] > 0:
+                return
+        raise McaError("demo: the server received no vehicle motion from the simulator")
+    finally:
+        sub.undeclare()  # type: ignore[no-untyped-call]
 
 
 def _wait_state(session: zenoh.Session, keys: RigKeys, state: str, timeout_s: float) -> None:
@@ -117,23 +132,26 @@ def run_demo(
         lead = np.repeat(drive[:1], n_lead, axis=0)
         tail = np.repeat(drive[-1:], _TAIL, axis=0)
         feed = np.vstack([lead, drive, tail])
+        feed[:, 0] = np.arange(feed.shape[0]) / 1000.0  # one clock for lead-in, drive, hold
+        feed_csv = out / "demo_drive.csv"
+        scenarios.save_csv(feed_csv, feed)
         session = zenoh.open(client_config(endpoint))
         try:
-            time.sleep(0.3)
-            result: dict[str, Any] = {}
-            t = threading.Thread(
-                target=lambda: result.update(
-                    sim=publish_drive(
-                        session, keys, feed, rate_hz=1000.0, first_seq=1, realtime_priority=40
-                    )
-                ),
-                daemon=True,
-            )
-            t.start()
-            time.sleep(0.2)
+            # The simulator is a process of its own (as a real one would be): a publisher
+            # thread here would share this process's GIL and stall when the machine is busy.
+            sim = subprocess.Popen(
+                [sys.executable, "-m", "mca_server", "sim", str(feed_csv), "--config",
+                 str(cfg_path), "--connect", endpoint, "--first-seq", "1",
+                 "--realtime-priority", "40", "--wait", "0.3"],
+                stdout=subprocess.PIPE, text=True,
+            )  # fmt: skip
+            _wait_inputs(session, keys, timeout_s=30.0)
             say(f"mca demo: engage: {_control(session, keys, 'engage')}", flush=True)
             say(f"mca demo: driving the {DRIVE} ({drive[-1, 0]:.1f} s) ...", flush=True)
-            t.join()
+            sim_out, _ = sim.communicate(timeout=feed.shape[0] / 1000.0 + 60.0)
+            if sim.returncode != 0:
+                raise McaError(f"demo: the simulator failed (exit {sim.returncode})")
+            say(f"  {sim_out.strip()}", flush=True)
             say(f"mca demo: park: {_control(session, keys, 'park')}", flush=True)
             _wait_state(session, keys, "idle", cfg.supervisor.park_time_s + 2.0)
         finally:
