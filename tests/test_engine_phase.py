@@ -64,9 +64,9 @@ def _leads_us(ticks: np.ndarray) -> np.ndarray:
     return leads
 
 
-def _started(phase_lock: bool) -> tuple[_core.Engine, int]:
+def _started(phase_lock: bool, target_us: float = 125.0) -> tuple[_core.Engine, int]:
     """A running engine and the deadline of its first tick (ns)."""
-    engine = _core.Engine(TABLE, spin_us=100.0, phase_lock=phase_lock)
+    engine = _core.Engine(TABLE, spin_us=100.0, phase_lock=phase_lock, phase_target_us=target_us)
     engine.start()
     assert engine.wait(1.0)
     first = _ticks(engine)
@@ -86,9 +86,10 @@ def _check_grid(ticks: np.ndarray, wall_s: float) -> np.ndarray:
 def test_the_lock_pulls_inputs_to_just_before_the_tick() -> None:
     engine, d0 = _started(phase_lock=True)
     try:
-        # samples 400 µs after a deadline: without the lock they would wait ~600 µs
+        # samples 100 µs after a deadline: without the lock they would wait ~900 µs (less
+        # Python's late wake-up); the lock takes the short way round: later ticks
         t0 = time.monotonic()
-        with Feeder(engine, d0 + 20 * PERIOD_NS + 400_000):
+        with Feeder(engine, d0 + 20 * PERIOD_NS + 100_000):
             time.sleep(1.2)
             status = engine.status()
         wall_s = time.monotonic() - t0
@@ -101,13 +102,15 @@ def test_the_lock_pulls_inputs_to_just_before_the_tick() -> None:
         assert np.all(np.abs(steps) <= MAX_SLEW_NS)  # every move of the lock is a slew
     leads = _leads_us(ticks)
     early, late = leads[:15], leads[len(leads) // 2 :]
-    assert np.median(early) > 400.0, np.median(early)  # the starting phase was off target
+    assert np.median(early) > 300.0, np.median(early)  # the starting phase was off target
     assert 60.0 <= np.median(late) <= 250.0, np.median(late)
     assert np.mean((late >= 25.0) & (late <= 350.0)) > 0.7
     assert status["phase_lock"] in ("locked", "slewing")
     assert status["phase_target_us"] == 125.0
     assert isinstance(status["phase_lead_us"], float)
-    assert -600.0 < float(status["phase_shift_us"]) < -350.0  # moved ~475 µs earlier
+    # moved by the shortest way from the initial lead to 125 µs (mod 1 ms): its size depends
+    # on how late Python wakes (~50..500 µs here), a few hundred µs either way
+    assert 150.0 < abs(float(status["phase_shift_us"])) < 700.0, status["phase_shift_us"]
 
 
 def test_shift_phase_moves_the_grid_and_the_lock_holds_without_inputs() -> None:
@@ -139,11 +142,14 @@ def test_shift_phase_moves_the_grid_and_the_lock_holds_without_inputs() -> None:
     assert -380.0 < moved < -220.0, moved
 
 
-def test_the_lock_keeps_the_grid_when_inputs_stop() -> None:
-    engine, d0 = _started(phase_lock=True)
+def test_a_configured_target_and_the_lock_keeps_the_grid_when_inputs_stop() -> None:
+    with pytest.raises(errors.ConfigError):
+        _core.Engine(TABLE, phase_target_us=1000.0)
+    engine, d0 = _started(phase_lock=True, target_us=250.0)
     try:
-        with Feeder(engine, d0 + 20 * PERIOD_NS + 700_000):
+        with Feeder(engine, d0 + 20 * PERIOD_NS + 100_000):
             time.sleep(0.5)
+            locked = engine.status()
         time.sleep(0.15)  # > 100 ticks without a sample: holding from now on
         shift_us = engine.status()["phase_shift_us"]
         time.sleep(0.3)
@@ -152,6 +158,8 @@ def test_the_lock_keeps_the_grid_when_inputs_stop() -> None:
         ticks = _ticks(engine)
     finally:
         engine.stop()
+    assert locked["phase_target_us"] == 250.0
+    assert 150.0 < float(locked["phase_lead_us"]) < 350.0, locked["phase_lead_us"]
     assert status["phase_lock"] == "holding"
     assert status["phase_shift_us"] == shift_us  # no move after the inputs stopped
     assert shift_us != 0.0

@@ -153,8 +153,9 @@ class Engine:
     lock-free queues of ``queue_capacity``; the tick never blocks or allocates.
 
     ``phase_lock=True``: the grid slews by at most 20 µs per tick until the latest input
-    arrives ``phase_target_us`` (125 µs) before the tick start (filtered tick start − receive
-    time); without inputs for 100 ticks it holds the grid. State in ``status()``."""
+    arrives ``phase_target_us`` (default 125 µs; ConfigError unless below the period) before
+    the tick start (circular mean of tick start − receive time over ~16 inputs); without
+    inputs for 100 ticks it holds the grid. State in ``status()``."""
 
     def __new__(
         cls,
@@ -166,6 +167,7 @@ class Engine:
         queue_capacity: int = 65536,
         supervised: bool = True,
         phase_lock: bool = True,
+        phase_target_us: float = 125.0,
     ) -> Self: ...
     def start(self) -> None:
         """Start the tick thread (StateError if it already runs)."""

@@ -107,6 +107,10 @@ _ENGINE = {
     "tick_rate_hz": Key(1000.0, 10.0, 10000.0, "Hz", "online tick rate"),
     "spin_us": Key(100.0, 0.0, 5000.0, "us", "busy-wait before each deadline"),
     "realtime_priority": Key(0, 0, 99, "", "SCHED_FIFO priority, 0 = off", integer=True),
+    "phase_lock": Key(1, 0, 1, "", "1 = lock the tick phase to the input arrivals", integer=True),
+    "phase_target_us": Key(
+        300.0, 10.0, 900.0, "us", "locked: inputs arrive this long before the tick starts"
+    ),
 }
 _SERVICE = {
     "prefix": Key("mca", doc="key expression prefix"),
@@ -233,6 +237,8 @@ class Engine:
     tick_rate_hz: float
     spin_us: float
     realtime_priority: int
+    phase_lock: int
+    phase_target_us: float
 
 
 @dataclass(frozen=True)

@@ -214,6 +214,8 @@ class Server:
             tick_rate_hz=e.tick_rate_hz,
             spin_us=e.spin_us,
             realtime_priority=e.realtime_priority,
+            phase_lock=bool(e.phase_lock),
+            phase_target_us=e.phase_target_us,
         )
         zconf = self.options.zenoh_config
         if zconf is None:
@@ -309,9 +311,10 @@ class Server:
                 )
                 continue
             values = [*m.specific_force, *m.angular_rate]
-            if push(m.seq, m.stamp_ns * 1e-9, values):
-                pushed.append((m.seq, m.stamp_ns, values))
-            else:
+            # recorded before the push: the tick and the event drain may run before push
+            # returns; an entry of a dropped sample is skipped by _take_pushed (FIFO)
+            pushed.append((m.seq, m.stamp_ns, values))
+            if not push(m.seq, m.stamp_ns * 1e-9, values):
                 self._dropped_full += 1
                 rec.put_json(
                     "/input/rejected",

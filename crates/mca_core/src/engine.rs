@@ -66,6 +66,8 @@ pub struct EngineConfig {
     pub queue_capacity: usize,
     /// Slew the grid so that inputs arrive just before the tick start ([`phase`]).
     pub phase_lock: bool,
+    /// The lead the lock aims at: latest input receive this long before the tick start (ns).
+    pub phase_target_ns: u64,
 }
 
 impl Default for EngineConfig {
@@ -76,6 +78,7 @@ impl Default for EngineConfig {
             realtime_priority: 0,
             queue_capacity: 65536,
             phase_lock: true,
+            phase_target_ns: phase::DEFAULT_TARGET_LEAD_NS,
         }
     }
 }
@@ -306,6 +309,13 @@ impl Engine {
                 config.queue_capacity
             )));
         }
+        if config.phase_target_ns >= period_ns {
+            return Err(CoreError::Config(format!(
+                "engine.phase_target must be below the period ({} us), got {} us",
+                period_ns as f64 / 1e3,
+                config.phase_target_ns as f64 / 1e3
+            )));
+        }
         let cap = config.queue_capacity;
         let shared = Arc::new(Shared {
             inputs: ArrayQueue::new(cap),
@@ -333,7 +343,9 @@ impl Engine {
             counters: Mutex::new(cueing.counters()),
             pending_shift_ns: AtomicI64::new(0),
             phase_state: AtomicU8::new(
-                PhaseLock::new(config.phase_lock, period_ns).state().to_u8(),
+                PhaseLock::new(config.phase_lock, period_ns, config.phase_target_ns)
+                    .state()
+                    .to_u8(),
             ),
             phase_lead_ns: AtomicI64::new(i64::MIN),
             phase_shift_ns: AtomicI64::new(0),
@@ -367,7 +379,11 @@ impl Engine {
         let spin_ns = (self.config.spin_us * 1e3).round() as u64;
         let priority = self.config.realtime_priority;
         let first_tick = self.shared.ticks.load(Ordering::SeqCst);
-        let lock = PhaseLock::new(self.config.phase_lock, period_ns);
+        let lock = PhaseLock::new(
+            self.config.phase_lock,
+            period_ns,
+            self.config.phase_target_ns,
+        );
         let spawned = std::thread::Builder::new()
             .name("mca-tick".into())
             .spawn(move || {
@@ -711,8 +727,8 @@ fn tick_loop(
             .pending_shift_ns
             .swap(0, Ordering::SeqCst)
             .clamp(-max_shift_ns, max_shift_ns);
+        let slew_ns = lock.update(lead_ns); // this tick's lead was measured before the move
         lock.moved(manual_ns);
-        let slew_ns = lock.update(lead_ns);
         let delta_ns = (manual_ns + slew_ns).clamp(-max_shift_ns, max_shift_ns);
         if delta_ns != 0 {
             grid_start_ns = grid_start_ns.saturating_add_signed(delta_ns);

@@ -26,7 +26,7 @@ impl PyEngine {
     #[new]
     #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, spin_us = 100.0,
                         realtime_priority = 0, queue_capacity = 65536, supervised = true,
-                        phase_lock = true))]
+                        phase_lock = true, phase_target_us = 125.0))]
     #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         table_path: PathBuf,
@@ -37,11 +37,17 @@ impl PyEngine {
         queue_capacity: usize,
         supervised: bool,
         phase_lock: bool,
+        phase_target_us: f64,
     ) -> PyResult<Self> {
         let algorithm = names::algorithm(algorithm)?;
         if !(tick_rate_hz.is_finite() && tick_rate_hz > 0.0) {
             return Err(input(format!(
                 "tick_rate_hz must be a positive number, got {tick_rate_hz}"
+            )));
+        }
+        if !(phase_target_us.is_finite() && phase_target_us >= 0.0) {
+            return Err(input(format!(
+                "phase_target_us must be a number >= 0, got {phase_target_us}"
             )));
         }
         let table = table::load(&table_path)?;
@@ -53,6 +59,7 @@ impl PyEngine {
             realtime_priority,
             queue_capacity,
             phase_lock,
+            phase_target_ns: (phase_target_us * 1e3).round() as u64,
         };
         let engine = Engine::new(cueing, config).map_err(to_py)?;
         Ok(PyEngine { engine })
@@ -199,7 +206,7 @@ impl PyEngine {
         d.set_item("phase_shift_us", s.phase_shift_ns as f64 / 1e3)?;
         d.set_item(
             "phase_target_us",
-            mca_core::engine::phase::TARGET_LEAD_NS as f64 / 1e3,
+            self.engine.config().phase_target_ns as f64 / 1e3,
         )?;
         d.set_item("counters", rows::counters(py, &s.counters)?)?;
         Ok(d)

@@ -6,7 +6,8 @@
 //! a new sample, `lead = tick start − receive time of the latest sample`, filters it on the
 //! circle (innovations are wrapped into one period around the estimate, so a lead that jumps
 //! across the tick edge does not drag the mean through the middle) and slews the grid by at
-//! most [`MAX_SLEW_NS`] per tick until the lead sits at [`TARGET_LEAD_NS`].
+//! most [`MAX_SLEW_NS`] per tick until the lead sits at the target
+//! ([`DEFAULT_TARGET_LEAD_NS`] unless configured).
 //!
 //! Every grid move (slew or [`crate::engine::Engine::shift_phase`]) is added to the
 //! estimate at once (a later tick start lengthens the lead by the same amount), so the loop
@@ -15,8 +16,8 @@
 //! [`HOLD_TICKS`] ticks the lock holds: the grid stays where it is. Plain integer
 //! arithmetic, no allocation.
 
-/// Where the lock puts the latest sample: this long before the tick start (ns).
-pub const TARGET_LEAD_NS: i64 = 125_000;
+/// Where the lock puts the latest sample by default: this long before the tick start (ns).
+pub const DEFAULT_TARGET_LEAD_NS: u64 = 125_000;
 /// Largest grid move per tick made by the lock (ns).
 pub const MAX_SLEW_NS: i64 = 20_000;
 /// Within this of the target the lock reports `Locked` and stops slewing (ns).
@@ -96,6 +97,7 @@ fn wrap(x: i64, period_ns: i64) -> i64 {
 pub struct PhaseLock {
     enabled: bool,
     period_ns: i64,
+    target_ns: i64,
     /// Filtered lead (ns), on the circle of one period.
     lead_ns: i64,
     samples: u32,
@@ -104,10 +106,14 @@ pub struct PhaseLock {
 }
 
 impl PhaseLock {
-    pub fn new(enabled: bool, period_ns: u64) -> PhaseLock {
+    /// A lock for a grid of `period_ns` aiming at a lead of `target_ns` (< period).
+    pub fn new(enabled: bool, period_ns: u64, target_ns: u64) -> PhaseLock {
         PhaseLock {
             enabled,
             period_ns: period_ns.min(i64::MAX as u64) as i64,
+            target_ns: target_ns
+                .min(period_ns.saturating_sub(1))
+                .min(i64::MAX as u64) as i64,
             lead_ns: 0,
             samples: 0,
             ticks_since_input: 0,
@@ -178,14 +184,14 @@ impl PhaseLock {
             return 0;
         }
         // Lead too long (sample waits too much) → earlier ticks (negative move).
-        let error = wrap(TARGET_LEAD_NS - self.lead_ns, self.period_ns);
+        let error = wrap(self.target_ns - self.lead_ns, self.period_ns);
         let delta = if error.abs() > DEADBAND_NS {
             error.clamp(-MAX_SLEW_NS, MAX_SLEW_NS)
         } else {
             0
         };
         self.moved(delta);
-        let left = wrap(TARGET_LEAD_NS - self.lead_ns, self.period_ns);
+        let left = wrap(self.target_ns - self.lead_ns, self.period_ns);
         self.state = if left.abs() <= LOCK_WINDOW_NS {
             PhaseLockState::Locked
         } else {
@@ -218,7 +224,7 @@ mod tests {
         for phase in [
             0, 1_000, 130_000, 400_000, 499_000, 501_000, 700_000, 999_000,
         ] {
-            let mut lock = PhaseLock::new(true, P as u64);
+            let mut lock = PhaseLock::new(true, P as u64, DEFAULT_TARGET_LEAD_NS);
             let mut grid = 0i64; // tick k starts at grid + k·P; sample k arrives at phase + k·P
             for k in 0..2_000i64 {
                 let start = grid + k * P;
@@ -231,7 +237,7 @@ mod tests {
             assert_eq!(lock.state(), PhaseLockState::Locked, "phase {phase}");
             let lead = lock.lead_ns().expect("estimate");
             assert!(
-                (lead - TARGET_LEAD_NS).abs() <= LOCK_WINDOW_NS,
+                (lead - DEFAULT_TARGET_LEAD_NS as i64).abs() <= LOCK_WINDOW_NS,
                 "phase {phase}: {lead}"
             );
             for _ in 0..HOLD_TICKS {
@@ -243,7 +249,7 @@ mod tests {
 
     #[test]
     fn disabled_lock_never_moves() {
-        let mut lock = PhaseLock::new(false, P as u64);
+        let mut lock = PhaseLock::new(false, P as u64, DEFAULT_TARGET_LEAD_NS);
         for _ in 0..100 {
             assert_eq!(lock.update(Some(900_000)), 0);
         }
