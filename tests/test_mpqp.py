@@ -166,3 +166,18 @@ def test_two_dof_law_equals_clarabel_and_covers():
     for theta in rng.uniform(p.theta_min, p.theta_max, (3000, 5)):
         if not _find(sol.regions, theta):
             assert solver.solve(p.F @ theta + p.f, p.b + p.S @ theta).status == "infeasible"
+
+
+def test_vectorised_index_locate_equals_a_linear_scan():
+    from mca_server.mpqp import IN_TOL, Explorer
+
+    ex = Explorer(build_problem(config.default(), "heave"), progress=False, seed=3)
+    ex.run()
+    rng = np.random.default_rng(14)
+    pts = rng.uniform(-1.0, 1.0, (3000, ex.s.n))
+    got = ex.index.locate(pts)
+    assert (got >= 0).sum() > 2000 and (got < 0).sum() > 0
+    for t, r in zip(pts[:600], got[:600], strict=True):
+        inside = [i for i, reg in enumerate(ex.regions) if np.max(reg.g_t @ t - reg.w_t) <= IN_TOL]
+        assert r == (inside[0] if inside else -1)  # the first region holding t, or none
+        assert ex.index.locate(t[None, :])[0] == r

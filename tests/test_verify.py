@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from mca_server import config
 from mca_server.builder import build_axis
 from mca_server.errors import BuildError
 from mca_server.qp import QpSolver, polish, solve_qp
-from mca_server.verify import feasibility_margin, verify_table
+from mca_server.verify import feasibility_margin, locate_all, verify_table
 
 
 @pytest.fixture(scope="module")
@@ -93,3 +94,64 @@ def test_feasibility_margin_sign(heave):
     res = solver.solve(heave.F @ far + heave.f, heave.b + heave.S @ far)
     m = feasibility_margin(heave, far)
     assert (m < 0) == (res.status == "infeasible")
+
+
+def test_batched_evaluation_is_bit_identical_to_the_reference(heave):
+    from mca_server.verify import evaluate_all
+
+    rng = np.random.default_rng(21)
+    pad = 0.05 * (heave.theta_max - heave.theta_min)  # some points outside the box
+    pts = rng.uniform(heave.theta_min - pad, heave.theta_max + pad, (1500, heave.n_theta))
+    region, inside = locate_all(heave, pts)
+    u, defined = evaluate_all(heave, pts)
+    assert 0 < defined.sum() < len(pts)
+    for i, theta in enumerate(pts):
+        assert (int(region[i]), bool(inside[i])) == heave.locate(theta)
+        ref = heave.evaluate(theta)
+        assert (ref is not None) == defined[i]
+        if ref is not None:
+            assert np.array_equal(ref, u[i])  # bit for bit, not approximately
+
+
+def test_batched_kkt_certificate_agrees_with_the_scalar_one(heave):
+    from mca_server.qp import kkt_certify, kkt_certify_batch
+
+    rng = np.random.default_rng(22)
+    pts = rng.uniform(heave.theta_min, heave.theta_max, (300, heave.n_theta))
+    Q = pts @ heave.F.T + heave.f
+    R = heave.b + pts @ heave.S.T
+    solver = QpSolver(heave.H, heave.A, tight=False)
+    masks = np.zeros((len(pts), heave.A.shape[0]), dtype=bool)
+    for i in range(len(pts)):
+        res = solver.solve(Q[i], R[i])
+        masks[i] = res.multipliers > res.slack
+    masks[::7] = False  # the unconstrained guess: wrong wherever a row is active
+    ok, X = kkt_certify_batch(heave.H, Q, heave.A, R, masks)
+    assert 50 < ok.sum() < len(pts)
+    for i in range(len(pts)):
+        ref = kkt_certify(heave.H, Q[i], heave.A, R[i], np.flatnonzero(masks[i]))
+        if ok[i]:  # certified in the batch ⇒ certified alone, with the same optimum
+            assert ref is not None and np.allclose(ref.x, X[i], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_batched_verification_flags_a_corrupted_law(heave, workers):
+    rep = verify_table(heave, n_points=1500, seed=31, workers=workers)
+    assert not rep.failures and rep.workers == workers and rep.points == 1500
+    bad = copy.deepcopy(heave)
+    sizes = np.diff(bad.region_facet_offsets.astype(np.int64))
+    r = int(np.argsort(sizes)[len(sizes) // 2])  # a region of median facet count
+    bad.laws = bad.laws.copy()
+    bad.laws[r, 0, 0] += 1e-2  # the gain on the first parameter
+    # a point inside r (located in a dense sample), passed as an extra point
+    rng = np.random.default_rng(32)
+    cand = rng.uniform(bad.theta_min, bad.theta_max, (20_000, bad.n_theta))
+    where, inside = locate_all(bad, cand)
+    in_r = cand[(where == r) & inside]
+    assert in_r.shape[0] > 0
+    pts = in_r[:1]
+    with pytest.raises(BuildError, match=r"verification failed at theta=\[") as exc:
+        verify_table(bad, n_points=200, seed=33, extra_points=pts, workers=workers)
+    named = np.array(json.loads(str(exc.value).split("theta=")[1].split("]")[0] + "]"))
+    assert bad.locate(named) == (r, True)  # the θ named lies in the corrupted region
+    assert "heave" in str(exc.value)

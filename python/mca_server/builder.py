@@ -25,8 +25,11 @@ def build_axis(
     progress: bool = False,
     verify_points: int = 10_000,
     seed: int = 0,
+    verify_workers: int = 1,
 ) -> AxisTable:
-    """The verified explicit law of ``axis``; raises ``BuildError`` if verification fails."""
+    """The verified explicit law of ``axis``; raises ``BuildError`` if verification fails.
+    ``verify_workers``: processes for the verification's Clarabel solves (see
+    ``verify_table``)."""
     t0 = time.perf_counter()
     p = build_problem(cfg, axis)
     # progress bar when asked for, or automatically when stderr is a terminal
@@ -78,6 +81,7 @@ def build_axis(
         seed=seed + 1,
         extra_points=centres,
         input_scale=p.input_scale,
+        workers=verify_workers,
     )
     table.extra = {
         "tree_depth": tree.depth,

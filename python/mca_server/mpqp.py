@@ -59,6 +59,7 @@ class Region:
     w_t: F64 = field(repr=False, default_factory=lambda: np.zeros(0))
     kinds: list[list[tuple[str, int]]] = field(repr=False, default_factory=list)
     centres_t: F64 = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+    hkeys: list[tuple[float, ...]] = field(repr=False, default_factory=list)  # rounded [g, w]
 
 
 @dataclass
@@ -97,6 +98,8 @@ class _Scaled:
         self.m = A.shape[0]
         self.qp = QpSolver(self.H, self.A, tight=False)
         self._aff_cache: dict[tuple[int, ...], tuple[F64, F64, F64, F64] | None] = {}
+        # rows() is a pure function of the active set: memoised
+        self._rows_cache: dict[tuple[int, ...], tuple[F64, F64, list[tuple[str, int]]] | None] = {}
         box = np.vstack([np.eye(n), -np.eye(n)])
         self.box_g = box
         self.box_w = np.ones(2 * n)
@@ -149,7 +152,19 @@ class _Scaled:
     def rows(
         self, active: tuple[int, ...], aff: tuple[F64, F64, F64, F64]
     ) -> tuple[F64, F64, list[tuple[str, int]]] | None:
-        """All candidate rows g·t ≤ w of the region (unit norm), or None if empty."""
+        """All candidate rows g·t ≤ w of the region (unit norm), or None if empty.
+        ``aff`` must be ``self.affine(active)``; the result is shared (do not modify it)."""
+        if active in self._rows_cache:
+            return self._rows_cache[active]
+        out = self._rows(active, aff)
+        if len(self._rows_cache) > 50_000:
+            self._rows_cache.clear()
+        self._rows_cache[active] = out
+        return out
+
+    def _rows(
+        self, active: tuple[int, ...], aff: tuple[F64, F64, F64, F64]
+    ) -> tuple[F64, F64, list[tuple[str, int]]] | None:
         Zt, z0, Lt, l0 = aff
         act = set(active)
         inact = [j for j in range(self.m) if j not in act]
@@ -297,18 +312,31 @@ class _Index:
                 if ok.any():
                     out[0] = cand[int(ok.argmax())]
             return out
-        chunk = max(1, 400_000 // self.size)
+        # points in chunks sorted by t_0: a chunk spans a short t_0 interval, so only the
+        # regions whose boxes overlap it in t_0 are tested (in index order: first wins)
+        order = np.argsort(pts[:, 0], kind="stable")
+        chunk = max(1, 1_600_000 // self.size)
         for c0 in range(0, pts.shape[0], chunk):
-            p = pts[c0 : c0 + chunk]
-            inb = np.all((p[:, None, :] >= lo[None]) & (p[:, None, :] <= hi[None]), axis=2)
-            pi, ri = np.nonzero(inb)
+            sel = order[c0 : c0 + chunk]
+            p = pts[sel]
+            cand = np.flatnonzero((lo[:, 0] <= p[-1, 0]) & (hi[:, 0] >= p[0, 0]))
+            if cand.size == 0:
+                continue
+            lc, hc = lo[cand], hi[cand]
+            # bounding-box filter, one dimension at a time in place (no [p, r, n] array)
+            inb = p[:, None, 0] >= lc[None, :, 0]
+            inb &= p[:, None, 0] <= hc[None, :, 0]
+            for d in range(1, self.n):
+                inb &= p[:, None, d] >= lc[None, :, d]
+                inb &= p[:, None, d] <= hc[None, :, d]
+            pi, rj = np.nonzero(inb)
             if pi.size == 0:
                 continue
+            ri = cand[rj]
             viol = np.einsum("pkn,pn->pk", self.g[ri], p[pi]) - self.w[ri]
             ok = viol.max(axis=1) <= tol
             pi, ri = pi[ok], ri[ok]
-            sub = out[c0 : c0 + chunk]
-            sub[pi[::-1]] = ri[::-1]  # first region wins
+            out[sel[pi[::-1]]] = ri[::-1]  # first region wins
         return out
 
 
@@ -434,8 +462,10 @@ class Explorer:
         # every row on it (the neighbour across changes all of them)
         first: dict[tuple[float, ...], int] = {}
         merged: dict[int, list[tuple[str, int]]] = {}
-        for j in np.nonzero(mask)[0]:
-            key = tuple(np.round(np.append(g[j], w[j]), 9).tolist())
+        on = np.nonzero(mask)[0]
+        keys = np.round(np.hstack([g[on], w[on, None]]), 9).tolist()
+        for j, row in zip(on, keys, strict=True):
+            key = tuple(row)
             if key in first:
                 mask[j] = False
                 merged[first[key]].append(kinds[j])
@@ -446,6 +476,7 @@ class Explorer:
         g, w, fcent = g[mask], w[mask], fcent[mask]
         region = self._physical(act, aff, g, w, verts, centre, radius)
         region.g_t, region.w_t, region.kinds, region.centres_t = g, w, fk, fcent
+        region.hkeys = [tuple(r) for r in np.round(np.hstack([g, w[:, None]]), 8).tolist()]
         idx = len(self.regions)
         self.regions.append(region)
         self.by_active[act] = idx
@@ -514,7 +545,7 @@ class Explorer:
             t_cross = np.clip(t_cross, -1.0, 1.0)
             if gj @ t_cross - region.w_t[j] <= 0:
                 return  # the facet meets the box there; nothing lies across inside it
-        hkey = tuple(np.round(np.append(gj, region.w_t[j]), 8).tolist())
+        hkey = region.hkeys[j]
         if hkey in self.boundary:
             self.stats["boundary_facets"] += 1
             return

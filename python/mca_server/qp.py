@@ -119,6 +119,17 @@ def _zero_csc(n: int) -> sp.csc_matrix:
     return _ZERO[n]
 
 
+def _dense_csc(A: F64) -> sp.csc_matrix:
+    """``sp.csc_matrix(A)`` for a dense A (explicit zeros dropped, rows sorted), built
+    directly from the column-major nonzeros: the same arrays at a fraction of the cost."""
+    At = np.asarray(A, dtype=np.float64).T
+    nz = At != 0
+    indptr = np.zeros(At.shape[0] + 1, dtype=np.int32)
+    np.cumsum(nz.sum(axis=1), out=indptr[1:])
+    rows = np.nonzero(nz)[1].astype(np.int32)
+    return sp.csc_matrix((At[nz], rows, indptr), shape=(At.shape[1], At.shape[0]))
+
+
 def solve_lp(c: F64, A: F64, b: F64) -> LpResult:
     """``min cᵀx s.t. A x ≤ b`` with Clarabel."""
     LpCounter.lps += 1
@@ -127,7 +138,7 @@ def solve_lp(c: F64, A: F64, b: F64) -> LpResult:
     solver = clarabel.DefaultSolver(
         P,
         np.ascontiguousarray(c, dtype=np.float64),
-        sp.csc_matrix(A),
+        _dense_csc(A),
         np.ascontiguousarray(b, dtype=np.float64),
         [clarabel.NonnegativeConeT(A.shape[0])],
         _settings(True),
@@ -235,3 +246,54 @@ def kkt_certify(
     if resid > tol * (1.0 + float(np.linalg.norm(q))):
         return None
     return QpResult("optimal", x, lam, slack, "polished")
+
+
+def kkt_certify_batch(
+    H: F64, Q: F64, A: F64, B: F64, active: NDArray[np.bool_], tol: float = 1e-9
+) -> tuple[NDArray[np.bool_], F64]:
+    """``kkt_certify`` for many QPs sharing ``H, A``: rows of ``Q`` and ``B`` are the ``q``
+    and ``b`` of each QP, rows of the mask ``active`` the active set to certify.
+
+    Returns (certified [p], x [p, n]). A point is certified only where ``kkt_certify`` would
+    certify it by the same route (regular KKT system, multipliers ≥ −tol, primal feasible,
+    stationary); the KKT matrix is factorised once per distinct active set. Points left
+    uncertified may still be certifiable by ``kkt_certify`` (NNLS or least-squares routes)."""
+    p, n = Q.shape
+    ok = np.zeros(p, dtype=bool)
+    X = np.full((p, n), np.nan)
+    if p == 0:
+        return ok, X
+    keys, inverse = np.unique(active, axis=0, return_inverse=True)
+    inverse = np.asarray(inverse).reshape(-1)
+    order = np.argsort(inverse, kind="stable")
+    bounds = np.flatnonzero(np.diff(inverse[order])) + 1
+    for idx in np.split(order, bounds):
+        act = np.flatnonzero(keys[inverse[idx[0]]])
+        k = act.size
+        kkt = np.zeros((n + k, n + k))
+        kkt[:n, :n] = H
+        kkt[:n, n:] = A[act].T
+        kkt[n:, :n] = A[act]
+        q, b = Q[idx], B[idx]
+        rhs = np.hstack([-q, b[:, act]]).T
+        try:
+            sol = np.linalg.solve(kkt, rhs)
+        except np.linalg.LinAlgError:
+            continue  # dependent active rows: the scalar path decides
+        good = np.all(np.isfinite(sol), axis=0)
+        x = sol[:n].T
+        row_tol = tol * (1.0 + np.abs(b))
+        slack = b - x @ A.T
+        good &= ~np.any(slack < -row_tol, axis=1)
+        grad = x @ H.T + q
+        if k:
+            good &= ~np.any(np.abs(slack[:, act]) > row_tol[:, act], axis=1)
+            mult = sol[n:].T
+            good &= np.all(mult >= -tol, axis=1)
+            resid = np.linalg.norm(grad + np.maximum(mult, 0.0) @ A[act], axis=1)
+        else:
+            resid = np.linalg.norm(grad, axis=1)
+        good &= resid <= tol * (1.0 + np.linalg.norm(q, axis=1))
+        ok[idx[good]] = True
+        X[idx[good]] = x[good]
+    return ok, X
