@@ -2,11 +2,8 @@
 //! (all threads) sees zero allocations over 300 ms of 1 kHz ticks with inputs, requests and
 //! a consumer draining records. The only test in this binary, so nothing else allocates.
 
-// A global allocator needs `unsafe impl GlobalAlloc`; it only delegates to `System` and counts.
-#![allow(unsafe_code)]
+mod alloc_counter;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use mca_core::cueing::{Algorithm, Cueing};
@@ -15,34 +12,7 @@ use mca_core::sample::VehicleSample;
 use mca_core::supervisor::ControlRequest;
 use mca_core::table::Table;
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-fn count() {
-    if COUNTING.load(Ordering::Relaxed) {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use alloc_counter::counting_all_threads;
 
 fn table() -> Table {
     let path = std::env::var_os("MCA_TEST_TABLE").map_or_else(
@@ -85,43 +55,41 @@ fn the_running_engine_does_not_allocate() {
     std::thread::sleep(Duration::from_millis(20));
     let ticks_before = engine.status().ticks;
 
-    COUNTING.store(true, Ordering::SeqCst);
-    let t0 = monotonic_ns();
-    let mut seq = 0;
-    let mut drained = 0u64;
-    let mut requested = false;
-    while monotonic_ns() - t0 < 300_000_000 {
-        seq += 1;
-        let sample = VehicleSample {
-            seq,
-            t_s: seq as f64 * 1e-3,
-            specific_force_m_s2: [1.0, -0.5, 9.80665],
-            angular_rate_rad_s: [0.0, 0.0, 0.05],
-        };
-        assert!(engine.push_input(sample));
-        if !requested {
-            // Engage is valid from idle, so no error message is built.
-            assert!(engine.request(ControlRequest::Engage).expect("queued"));
-            requested = true;
-        }
-        if engine.wait(Duration::from_millis(20)) {
-            while engine.pop_record().is_some() {
-                drained += 1;
+    let (drained, allocs) = counting_all_threads(|| {
+        let t0 = monotonic_ns();
+        let mut seq = 0;
+        let mut drained = 0u64;
+        let mut requested = false;
+        while monotonic_ns() - t0 < 300_000_000 {
+            seq += 1;
+            let sample = VehicleSample {
+                seq,
+                t_s: seq as f64 * 1e-3,
+                specific_force_m_s2: [1.0, -0.5, 9.80665],
+                angular_rate_rad_s: [0.0, 0.0, 0.05],
+            };
+            assert!(engine.push_input(sample));
+            if !requested {
+                // Engage is valid from idle, so no error message is built.
+                assert!(engine.request(ControlRequest::Engage).expect("queued"));
+                requested = true;
             }
-            while engine.pop_event().is_some() {}
+            if engine.wait(Duration::from_millis(20)) {
+                while engine.pop_record().is_some() {
+                    drained += 1;
+                }
+                while engine.pop_event().is_some() {}
+            }
         }
-    }
-    COUNTING.store(false, Ordering::SeqCst);
-    let allocs = ALLOCS.load(Ordering::SeqCst);
+        drained
+    });
     let ticks = engine.status().ticks - ticks_before;
     engine.stop().expect("stop");
     assert!(ticks > 200, "only {ticks} ticks");
     assert!(drained > 200);
     assert_eq!(allocs, 0, "{allocs} allocations over {ticks} ticks");
     // The counter is live: one allocation on purpose is seen.
-    COUNTING.store(true, Ordering::SeqCst);
-    let probe: Vec<u64> = std::hint::black_box(Vec::with_capacity(4));
-    COUNTING.store(false, Ordering::SeqCst);
+    let (probe, n) = counting_all_threads(|| std::hint::black_box(Vec::<u64>::with_capacity(4)));
     drop(probe);
-    assert_eq!(ALLOCS.load(Ordering::SeqCst), 1);
+    assert_eq!(n, 1);
 }

@@ -1,42 +1,12 @@
 //! The hot path allocates nothing: `locate`, `evaluate_into`, `law_into`, `clamp_to_box` and
 //! `locate_sequential` are run under a counting global allocator.
-#![allow(
-    unsafe_code,
-    reason = "a GlobalAlloc wrapper around System needs `unsafe impl`"
-)]
-
+mod alloc_counter;
 mod writer;
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use mca_core::table::Table;
 use writer::{encode, synthetic, Rng, Synth};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: forwards every call unchanged to `System`, only counting allocations.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` was allocated by `System` with `layout`.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use alloc_counter::counting;
 
 #[test]
 fn point_location_and_law_do_not_allocate() {
@@ -59,21 +29,17 @@ fn point_location_and_law_do_not_allocate() {
         let mut theta = vec![0.0; n_theta];
         let mut u = vec![0.0; n_u];
         let mut checksum = 0.0;
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
-        for p in &points {
-            theta.copy_from_slice(p);
-            ax.clamp_to_box(&mut theta);
-            let loc = ax.evaluate_into(&theta, &mut u);
-            let seq = ax.locate_sequential(&theta);
-            ax.law_into(seq.region as usize, &theta, &mut u);
-            checksum += u[0] + f64::from(loc.tests) + f64::from(ax.locate(&theta).region);
-        }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let ((), allocs) = counting(|| {
+            for p in &points {
+                theta.copy_from_slice(p);
+                ax.clamp_to_box(&mut theta);
+                let loc = ax.evaluate_into(&theta, &mut u);
+                let seq = ax.locate_sequential(&theta);
+                ax.law_into(seq.region as usize, &theta, &mut u);
+                checksum += u[0] + f64::from(loc.tests) + f64::from(ax.locate(&theta).region);
+            }
+        });
         assert!(checksum.is_finite());
-        assert_eq!(
-            after - before,
-            0,
-            "the hot path allocated (n_theta = {n_theta})"
-        );
+        assert_eq!(allocs, 0, "the hot path allocated (n_theta = {n_theta})");
     }
 }

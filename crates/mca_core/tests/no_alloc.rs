@@ -1,57 +1,14 @@
 //! `Cueing::tick` and `push_input` allocate nothing after start-up: a counting global
 //! allocator sees zero allocations over many ticks of every algorithm and supervisor state.
 
-// A global allocator needs `unsafe impl GlobalAlloc`; it only delegates to `System` and counts.
-#![allow(unsafe_code)]
-
+mod alloc_counter;
 mod common;
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use mca_core::cueing::{Algorithm, Cueing};
 use mca_core::sample::{PlatformCommand, VehicleSample};
 use mca_core::supervisor::ControlRequest;
 
-struct Counting;
-
-thread_local! {
-    // Per thread, so that tests running in parallel do not count each other.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    if COUNTING.with(Cell::get) {
-        ALLOCS.with(|a| a.set(a.get() + 1));
-    }
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-fn counting<R>(f: impl FnOnce() -> R) -> (R, u64) {
-    ALLOCS.with(|a| a.set(0));
-    COUNTING.with(|c| c.set(true));
-    let r = f();
-    COUNTING.with(|c| c.set(false));
-    (r, ALLOCS.with(Cell::get))
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use alloc_counter::counting;
 
 /// Ticks through every supervisor state (requests themselves may allocate an error
 /// message when refused, so only `push_input` + `tick` are counted).
