@@ -525,53 +525,10 @@ fn config_errors_name_the_key_and_table_mismatch_is_reported() {
     assert!(Cueing::new(&t, Algorithm::ClassicalWashout, 0.0, false).is_err());
 }
 
-/// A counting allocator for this test binary (per thread, so parallel tests do not count
-/// each other). A global allocator needs `unsafe impl`; it only forwards to `System`.
-#[allow(unsafe_code)]
-mod alloc_count {
-    use std::alloc::{GlobalAlloc, Layout, System};
-    use std::cell::Cell;
-
-    thread_local! {
-        static COUNTING: Cell<bool> = const { Cell::new(false) };
-        static ALLOCS: Cell<u64> = const { Cell::new(0) };
-    }
-
-    fn count() {
-        if COUNTING.with(Cell::get) {
-            ALLOCS.with(|a| a.set(a.get() + 1));
-        }
-    }
-
-    pub struct Counting;
-
-    // SAFETY: every call is forwarded unchanged to the system allocator.
-    unsafe impl GlobalAlloc for Counting {
-        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-            count();
-            unsafe { System.alloc(layout) }
-        }
-        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-            unsafe { System.dealloc(ptr, layout) }
-        }
-        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-            count();
-            unsafe { System.realloc(ptr, layout, new_size) }
-        }
-    }
-
-    #[global_allocator]
-    static GLOBAL: Counting = Counting;
-
-    /// Run `f` and count the allocations it makes on this thread.
-    pub fn counting<R>(f: impl FnOnce() -> R) -> (R, u64) {
-        ALLOCS.with(|a| a.set(0));
-        COUNTING.with(|c| c.set(true));
-        let r = f();
-        COUNTING.with(|c| c.set(false));
-        (r, ALLOCS.with(Cell::get))
-    }
-}
+/// The counting allocator shared with the integration tests (per-thread windows, so parallel
+/// tests do not count each other); including it installs it for this test binary.
+#[path = "../tests/alloc_counter/mod.rs"]
+mod alloc_count;
 
 #[test]
 fn explicit_mpc_tick_on_every_axis_does_not_allocate() {
