@@ -817,15 +817,20 @@ mod tests {
     use crate::cueing::Algorithm;
     use crate::table::Table;
 
-    fn washout_engine(capacity: usize) -> Engine {
-        let table = Table {
+    /// A table with no MPC axes and the default online config: enough for the washout.
+    fn washout_table() -> Table {
+        Table {
             format_minor: 0,
             producer: "test".into(),
             config_hash: [0; 32],
             config: serde_json::from_str(include_str!("../tests/data/default_config.json"))
                 .expect("fixture parses"),
             axes: Vec::new(),
-        };
+        }
+    }
+
+    fn washout_engine(capacity: usize) -> Engine {
+        let table = washout_table();
         let cueing = Cueing::new(&table, Algorithm::ClassicalWashout, 1e-3, true).expect("cueing");
         let config = EngineConfig {
             queue_capacity: capacity,
@@ -950,14 +955,7 @@ mod tests {
         assert!(matches!(engine.start(), Err(CoreError::InvalidRequest(_))));
         engine.stop().expect("stop");
         engine.stop().expect("stop twice is a no-op");
-        let table = Table {
-            format_minor: 0,
-            producer: "test".into(),
-            config_hash: [0; 32],
-            config: serde_json::from_str(include_str!("../tests/data/default_config.json"))
-                .expect("fixture parses"),
-            axes: Vec::new(),
-        };
+        let table = washout_table();
         for config in [
             EngineConfig {
                 tick_rate_hz: 0.0,
