@@ -9,6 +9,7 @@ table from the build cache.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -110,6 +111,27 @@ def test_rust_matches_python_on_a_built_2dof_table(tmp_path: Path) -> None:
     assert rust.axes == ["surge"] and rust.n_theta("surge") == 5 and rust.n_u("surge") == 2
     assert rust.n_regions("surge") > 50
     _compare(path, seed=7)
+    _masks_only_save_work(path, tmp_path / "no_masks.mcat")
+
+
+def _masks_only_save_work(path: Path, stripped: Path) -> None:
+    """The builder's cell masks (``leaf_facet_skip``) are used (some bits set) and change no
+    answer: the same table without them gives the same regions, flags and laws with at
+    least as many hyperplane tests."""
+    header, cfg_dict, axes = table_io.read(path)
+    assert any(int(a.leaf_facet_skip.max(initial=0)) for a in axes)
+    bare = [replace(a, leaf_facet_skip=np.zeros(0, dtype=np.uint64)) for a in axes]
+    stripped.write_bytes(table_io.encode(bare, cfg_dict, header.config_hash))
+    with_masks, without = _core.Table(str(path)), _core.Table(str(stripped))
+    rng = np.random.default_rng(21)
+    for axis in axes:
+        thetas = rng.uniform(axis.theta_min, axis.theta_max, size=(N_POINTS, axis.n_theta))
+        u, region, inside, tests = with_masks.evaluate_many(axis.name, thetas)
+        u0, region0, inside0, tests0 = without.evaluate_many(axis.name, thetas)
+        np.testing.assert_array_equal(region, region0)
+        np.testing.assert_array_equal(inside, inside0)
+        np.testing.assert_array_equal(u, u0)
+        assert np.all(tests <= tests0) and tests.sum() < tests0.sum()
 
 
 @pytest.mark.slow

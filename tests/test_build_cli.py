@@ -136,6 +136,43 @@ def test_build_small_in_process_and_check_against_clarabel(
 
 
 @pytest.mark.usefixtures("needs_builder")
+def test_axes_with_the_same_mp_qp_share_one_build(tmp_path: Path) -> None:
+    from dataclasses import fields
+
+    from mca_server.builder import build_axis
+    from mca_server.problem import build_problem
+
+    text = SMALL.read_text()
+    for axis, was, now in (("surge", "washout", "1dof"), ("sway", "washout", "1dof")):
+        text = text.replace(
+            f'[cueing.{axis}]\nmodel = "{was}"', f'[cueing.{axis}]\nmodel = "{now}"'
+        )
+    text = text.replace('[cueing.heave]\nmodel = "1dof"', '[cueing.heave]\nmodel = "off"')
+    path = tmp_path / "twins.toml"
+    path.write_text(text)
+    cfg = config.load(path)
+    assert build.table_axes(cfg) == ["surge", "sway"]
+    assert build.same_mp_qp(build_problem(cfg, "surge"), build_problem(cfg, "sway"))
+    surge, sway = build.build_table(cfg, verify_points=300)
+    assert sway.extra["reused_from_axis"] == "surge" and "reused_from_axis" not in surge.extra
+    fresh = build_axis(cfg, "sway", verify_points=300, seed=0)
+    for f in fields(fresh):
+        got, want = getattr(sway, f.name), getattr(fresh, f.name)
+        if f.name == "extra":
+            drop = ("reused_from_axis",)
+            timed = {k: v for k, v in got.items() if not k.endswith("_time_s") and k not in drop}
+            assert timed == {k: v for k, v in want.items() if not k.endswith("_time_s")}
+        elif isinstance(want, np.ndarray):
+            assert got.dtype == want.dtype and np.array_equal(got, want), f.name
+        else:
+            assert got == want, f.name
+    # a different limit on one axis is a different mp-QP: built on its own
+    other = build_problem(cfg, "sway")
+    other.b = other.b * 1.01
+    assert not build.same_mp_qp(build_problem(cfg, "surge"), other)
+
+
+@pytest.mark.usefixtures("needs_builder")
 def test_loaded_table_is_bit_identical_to_the_in_memory_build(tmp_path: Path) -> None:
     cfg = config.load(SMALL)
     out = tmp_path / "t.mcat"

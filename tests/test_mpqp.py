@@ -181,3 +181,67 @@ def test_vectorised_index_locate_equals_a_linear_scan():
         inside = [i for i, reg in enumerate(ex.regions) if np.max(reg.g_t @ t - reg.w_t) <= IN_TOL]
         assert r == (inside[0] if inside else -1)  # the first region holding t, or none
         assert ex.index.locate(t[None, :])[0] == r
+
+
+def _same_regions(a: list[Region], b: list[Region]) -> bool:
+    def key(r: Region) -> tuple:
+        v = None if r.vertices is None else r.vertices.tobytes()
+        arrays = (r.facets, r.law, r.centre, r.g_t, r.w_t, r.centres_t)
+        return (r.active, r.radius_t, r.kinds, r.hkeys, v, *(x.tobytes() for x in arrays))
+
+    return len(a) == len(b) and all(key(x) == key(y) for x, y in zip(a, b, strict=True))
+
+
+def test_facet_helper_process_gives_the_same_regions_in_the_same_order():
+    p = build_problem(config.default(), "heave")
+    here = solve_mpqp(p, progress=False, seed=4)
+    helped = solve_mpqp(p, progress=False, seed=4, helper=True)
+    assert _same_regions(here.regions, helped.regions)
+    assert here.stats["lps"] == helped.stats["lps"]
+    assert here.stats["qhull_fallbacks"] == helped.stats["qhull_fallbacks"]
+
+
+def test_a_dead_facet_helper_is_replaced_by_local_work(monkeypatch):
+    import os
+
+    from mca_server import facets
+
+    def die(conn) -> None:
+        conn.recv()
+        os._exit(3)  # the helper dies on its first batch
+
+    broken = []
+    original = facets.FacetJobs._broken
+
+    def note(self, extra) -> None:
+        broken.append(len(extra))
+        original(self, extra)
+
+    monkeypatch.setattr(facets, "_facet_worker", die)
+    monkeypatch.setattr(facets.FacetJobs, "_broken", note)
+    p = build_problem(config.default(), "heave")
+    here = solve_mpqp(p, progress=False, seed=5)
+    helped = solve_mpqp(p, progress=False, seed=5, helper=True)
+    assert broken  # the helper did die
+    assert _same_regions(here.regions, helped.regions)
+
+
+def test_a_failed_deferred_lp_repeats_the_exploration_without_deferring(monkeypatch):
+    from mca_server import facets, mpqp
+
+    runs = []
+    original = mpqp.Explorer.run
+
+    def run(self, **kw):
+        runs.append(kw.get("defer_lps", True))
+        return original(self, **kw)
+
+    # every Chebyshev LP left to the helper "fails" there (those solved on the spot do not)
+    monkeypatch.setattr(facets, "chebyshev_ball", lambda g, w, r_max=1.0: None)
+    monkeypatch.setattr(mpqp.Explorer, "run", run)
+    p = build_problem(config.default(), "heave")
+    here = solve_mpqp(p, progress=False, seed=6)
+    runs.clear()
+    helped = solve_mpqp(p, progress=False, seed=6, helper=True)
+    assert runs == [True, False]  # deferred once, failed, repeated without deferring
+    assert _same_regions(here.regions, helped.regions)

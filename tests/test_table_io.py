@@ -126,7 +126,7 @@ def with_array_value(data: bytes, name: str, index: int, value: float | int) -> 
     """Overwrite element ``index`` (flat) of array ``name`` of axis 0, fixing the CRC."""
     meta, payload_at = parts(data)
     spec = meta["axes"][0]["arrays"][name]
-    dtype = {"f64": "<d", "u32": "<I", "i32": "<i"}[spec["dtype"]]
+    dtype = {"f64": "<d", "u32": "<I", "i32": "<i", "u64": "<Q"}[spec["dtype"]]
     out = bytearray(data)
     struct.pack_into(
         dtype, out, payload_at + spec["offset"] + index * struct.calcsize(dtype), value
@@ -271,9 +271,9 @@ def test_wrong_magic_and_version(toy_bytes: bytes) -> None:
     reject(b"\x89PNG\r\n\x1a\n" + toy_bytes[8:], "bad magic")
     reject(b"hello", "bad magic")
     out = bytearray(toy_bytes)
-    struct.pack_into("<H", out, 8, 2)
+    struct.pack_into("<HH", out, 8, 2, 0)
     reject(recrc(out), r"unsupported format version 2\.0")
-    struct.pack_into("<H", out, 8, 0)
+    struct.pack_into("<HH", out, 8, 0, 0)
     reject(recrc(out), r"unsupported format version 0\.0")
 
 
@@ -404,6 +404,38 @@ def test_writer_refuses_a_bad_table() -> None:
         table_io.write_bytes([cyclic], CFG)
     with pytest.raises(TableError, match="at least one axis"):
         table_io.write_bytes([], CFG)
+
+
+def test_leaf_facet_skip_is_optional_and_checked(tmp_path: Path) -> None:
+    """Format 1.1's ``leaf_facet_skip``: a file without it (1.0) reads with no masks; masks
+    naming a facet the region does not have, or of the wrong count, are rejected by both
+    readers and by the writer."""
+    from mca_server import _core
+
+    toy = toy_table()
+    n_facets = np.diff(toy.region_facet_offsets.astype(np.int64))[toy.leaf_regions]
+    good = replace(toy, leaf_facet_skip=np.array([1, 0, 0], dtype=np.uint64))
+    data = table_io.write_bytes([good], CFG)
+    _, _, (axis,) = table_io.read_bytes(data)
+    np.testing.assert_array_equal(axis.leaf_facet_skip, [1, 0, 0])
+    old = with_meta(data, lambda m: _arrays(m).pop("leaf_facet_skip"))
+    _, _, (axis,) = table_io.read_bytes(old)
+    assert axis.leaf_facet_skip.shape == (0,)
+    bit = 1 << int(n_facets[0])  # one past the facets of the first candidate
+    bad = with_array_value(data, "leaf_facet_skip", 0, bit)
+    reject(bad, r"leaf_facet_skip\[0\] = 0x[0-9a-f]+ names a facet its region")
+    short = with_meta(data, lambda m: _arrays(m)["leaf_facet_skip"].update(shape=[2]))
+    reject(short, "array 'leaf_facet_skip' has 2 masks, expected 0 or one per leaf_regions")
+    with pytest.raises(TableError, match="names a facet its region"):
+        table_io.write_bytes([replace(toy, leaf_facet_skip=np.array([bit, 0, 0]))], CFG)
+    for blob, ok in ((old, True), (bad, False), (short, False)):
+        path = tmp_path / "t.mcat"
+        path.write_bytes(blob)
+        if ok:
+            _core.Table(path)
+        else:
+            with pytest.raises(TableError, match="leaf_facet_skip"):
+                _core.Table(path)
 
 
 # ----------------------------------------------------------------------------- Rust agrees

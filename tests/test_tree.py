@@ -10,7 +10,7 @@ from mca_server.axis_table import INSIDE_TOL
 from mca_server.builder import build_axis
 from mca_server.mpqp import solve_mpqp
 from mca_server.problem import build_problem
-from mca_server.tree import build_tree
+from mca_server.tree import build_tree, order_for_queries
 
 
 @pytest.fixture(scope="module")
@@ -94,9 +94,15 @@ def test_single_region_has_no_nodes():
 
 
 def test_regions_without_vertices_go_to_both_sides():
-    # two intervals [-1, 0] and [0, 1]; the second has no vertex list (qhull fallback)
-    facets = [np.array([[1.0, 0.0], [-1.0, 1.0]]), np.array([[1.0, 1.0], [-1.0, 0.0]])]
-    tree = build_tree(facets, [np.array([[-1.0], [0.0]]), None])
+    # intervals [-1, 0], [0, 1], [1, 2]; the middle one has no vertex list (qhull fallback)
+    facets = [
+        np.array([[1.0, 0.0], [-1.0, 1.0]]),
+        np.array([[1.0, 1.0], [-1.0, 0.0]]),
+        np.array([[1.0, 2.0], [-1.0, -1.0]]),
+    ]
+    vertices = [np.array([[-1.0], [0.0]]), None, np.array([[1.0], [2.0]])]
+    tree = build_tree(facets, vertices, min_split=2)
+    assert tree.n_nodes >= 1
     leaves = [
         tree.leaf_regions[tree.leaf_offsets[j] : tree.leaf_offsets[j + 1]].tolist()
         for j in range(tree.n_leaves)
@@ -134,3 +140,34 @@ def test_two_dof_tree_matches_scan():
             tree.leaf_regions[tree.leaf_offsets[leaf] : tree.leaf_offsets[leaf + 1]].tolist()
         )
         assert not hits or hits & cands, f"θ={theta}: regions {hits} not in leaf {cands}"
+
+
+def _square_halves() -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """[0, 1]² cut at x = 0.5 into two regions (facets: the cut, then the box sides)."""
+    left = np.array([[1.0, 0.0, 0.5], [-1.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, -1.0, 0.0]])
+    right = np.array([[-1.0, 0.0, -0.5], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, -1.0, 0.0]])
+    corners = np.array([[0.0, 0.0], [0.5, 0.0], [0.0, 1.0], [0.5, 1.0]])
+    return [left, right], [corners, corners + np.array([0.5, 0.0])]
+
+
+def test_query_order_masks_the_facets_each_cell_implies():
+    """Two half squares split at x = 0.5: in each leaf the cell is the candidate itself, so
+    every facet of it is implied (all four bits); box facets are listed last in each region;
+    the candidates are those of the tree, reordered only within their leaf."""
+    facets, vertices = _square_halves()
+    tree = build_tree(facets, vertices, min_split=2)
+    assert tree.n_nodes == 1
+    lo, hi = np.zeros(2), np.ones(2)
+    order = order_for_queries(tree, facets, lo, hi, samples=2000, seed=3)
+    assert sorted(order.leaf_regions.tolist()) == sorted(tree.leaf_regions.tolist())
+    assert order.leaf_facet_skip.tolist() == [0b1111, 0b1111]
+    for k in order.facet_order:
+        assert k[0] == 0  # the cut first: the only facet a box point can violate
+    # A third region sharing the left cell: its cut x ≤ 0.25 is not implied by the cell.
+    quarter = np.array([[1.0, 0.0, 0.25], [-1.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, -1.0, 0.0]])
+    tree.leaf_regions = np.array([0, 2, 1], dtype=np.uint32)
+    tree.leaf_offsets = np.array([0, 2, 3], dtype=np.uint32)
+    order = order_for_queries(tree, [*facets, quarter], lo, hi, samples=2000, seed=3)
+    masks = dict(zip(order.leaf_regions.tolist(), order.leaf_facet_skip.tolist(), strict=True))
+    cut = int(np.flatnonzero(order.facet_order[2] == 0)[0])
+    assert masks[0] == 0b1111 and masks[2] == 0b1111 & ~(1 << cut)

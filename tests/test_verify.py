@@ -23,7 +23,7 @@ def heave():
 def test_build_axis_fills_every_array(heave):
     from mca_server.axis_table import ARRAY_FIELDS
 
-    want = {"f64": np.float64, "u32": np.uint32, "i32": np.int32}
+    want = {"f64": np.float64, "u32": np.uint32, "i32": np.int32, "u64": np.uint64}
     for name, dtype in ARRAY_FIELDS:
         arr = getattr(heave, name)
         assert arr.dtype == want[dtype], name
@@ -155,3 +155,28 @@ def test_batched_verification_flags_a_corrupted_law(heave, workers):
     named = np.array(json.loads(str(exc.value).split("theta=")[1].split("]")[0] + "]"))
     assert bad.locate(named) == (r, True)  # the θ named lies in the corrupted region
     assert "heave" in str(exc.value)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_background_references_give_the_same_report(heave, workers):
+    from mca_server.verify import start_references
+
+    centres = heave.theta_min + 0.5 * (heave.theta_max - heave.theta_min)
+    extra = np.vstack([centres, centres + 0.01])
+    now = verify_table(heave, n_points=800, seed=41, extra_points=extra, workers=workers)
+    refs = start_references(heave, n_points=800, seed=41, extra_points=extra, workers=workers)
+    assert refs.processes == (1 if workers == 2 else 0)
+    later = verify_table(heave, n_points=800, seed=41, extra_points=extra, references=refs)
+    keep = ("verify_time_s", "verify_solve_time_s", "verify_workers")
+    a = {k: v for k, v in now.as_dict().items() if k not in keep}
+    b = {k: v for k, v in later.as_dict().items() if k not in keep}
+    assert a == b and not later.failures
+
+
+def test_background_references_of_other_points_are_refused(heave):
+    from mca_server.verify import ReferenceSolves, qp_data, random_points
+
+    with ReferenceSolves(qp_data(heave), workers=1) as refs:
+        refs.submit(random_points(heave.theta_min, heave.theta_max, 100, 1))
+        with pytest.raises(ValueError, match="not of this table"):
+            verify_table(heave, n_points=100, seed=2, references=refs)

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 F64 = NDArray[np.float64]
 U32 = NDArray[np.uint32]
+U64 = NDArray[np.uint64]
 I32 = NDArray[np.int32]
 
 #: Tolerance of the region membership test ``a·θ ≤ c + INSIDE_TOL`` (same in Rust).
@@ -39,7 +40,11 @@ ARRAY_FIELDS: tuple[tuple[str, str], ...] = (
     ("tree_children", "i32"),
     ("leaf_offsets", "u32"),
     ("leaf_regions", "u32"),
+    ("leaf_facet_skip", "u64"),
 )
+
+#: Arrays a reader accepts as absent (added in format 1.1; empty when absent).
+OPTIONAL_ARRAYS: frozenset[str] = frozenset({"leaf_facet_skip"})
 
 
 def dot_rows(rows: F64, theta: F64) -> F64:
@@ -86,6 +91,9 @@ class AxisTable:
     tree_children: I32
     leaf_offsets: U32
     leaf_regions: U32
+    # per leaf_regions entry: bit j = facet j of that candidate holds on the leaf's cell, so
+    # the online scan may skip it for θ in the box (an optimisation; answers are the same)
+    leaf_facet_skip: U64 = field(default_factory=lambda: np.zeros(0, dtype=np.uint64))
     extra: dict[str, Any] = field(default_factory=dict)  # tree_depth, max_tests, stats
 
     @property

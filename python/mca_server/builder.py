@@ -10,8 +10,8 @@ from mca_server.axis_table import AxisTable
 from mca_server.config import Config
 from mca_server.mpqp import solve_mpqp
 from mca_server.problem import build_problem
-from mca_server.tree import build_tree
-from mca_server.verify import verify_table
+from mca_server.tree import build_tree, order_for_queries
+from mca_server.verify import start_references, verify_table
 
 
 def _u32(values: list[int]) -> np.ndarray:
@@ -33,14 +33,26 @@ def build_axis(
     t0 = time.perf_counter()
     p = build_problem(cfg, axis)
     # progress bar when asked for, or automatically when stderr is a terminal
-    sol = solve_mpqp(p, progress=True if progress else None, seed=seed)
+    # verify_workers > 1: a forked helper computes region facets meanwhile (same regions)
+    sol = solve_mpqp(p, progress=True if progress else None, seed=seed, helper=verify_workers > 1)
     t_mpqp = time.perf_counter() - t0
     regions = sol.regions
+    centres = np.array([r.centre for r in regions])
+    # the verification's Clarabel solves need only the QP and the points: with
+    # verify_workers > 1 they run in the background while the tree is built
+    refs = start_references(
+        p, n_points=verify_points, seed=seed + 1, extra_points=centres, workers=verify_workers
+    )
     n, m = p.n_theta, p.n_u
     facet_counts = [r.facets.shape[0] for r in regions]
     active_counts = [len(r.active) for r in regions]
     t1 = time.perf_counter()
     tree = build_tree([r.facets for r in regions], [r.vertices for r in regions], seed=seed)
+    # candidates and facets in the order that makes typical queries cheapest
+    order = order_for_queries(
+        tree, [r.facets for r in regions], p.theta_min, p.theta_max, seed=seed
+    )
+    facets = [r.facets[k] for r, k in zip(regions, order.facet_order, strict=True)]
     t_tree = time.perf_counter() - t1
     f64 = np.float64
     table = AxisTable(
@@ -63,7 +75,7 @@ def build_axis(
         theta_min=np.ascontiguousarray(p.theta_min, dtype=f64),
         theta_max=np.ascontiguousarray(p.theta_max, dtype=f64),
         region_facet_offsets=_u32([0, *np.cumsum(facet_counts).tolist()]),
-        facets=np.ascontiguousarray(np.vstack([r.facets for r in regions]), dtype=f64),
+        facets=np.ascontiguousarray(np.vstack(facets), dtype=f64),
         laws=np.ascontiguousarray(
             np.stack([r.law for r in regions]).reshape(-1, m, n + 1), dtype=f64
         ),
@@ -72,16 +84,16 @@ def build_axis(
         tree_hyperplanes=tree.tree_hyperplanes,
         tree_children=tree.tree_children,
         leaf_offsets=tree.leaf_offsets,
-        leaf_regions=tree.leaf_regions,
+        leaf_regions=order.leaf_regions,
+        leaf_facet_skip=order.leaf_facet_skip,
     )
-    centres = np.array([r.centre for r in regions])
     rep = verify_table(
         table,
         n_points=verify_points,
         seed=seed + 1,
         extra_points=centres,
         input_scale=p.input_scale,
-        workers=verify_workers,
+        references=refs,
     )
     table.extra = {
         "tree_depth": tree.depth,

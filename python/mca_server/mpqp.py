@@ -17,6 +17,14 @@ Algorithm (details and the coverage argument in ``docs/formulation.md``):
 4. Coverage certificate: every facet step ends in a region or at an infeasible point, and a
    dense seeded random sample of the box is located; every feasible point outside all
    regions seeds a new exploration until none is left.
+
+The facets of a new region (qhull, step 2) are needed only when the region is explored,
+so with ``helper=True`` they are computed in a forked helper process meanwhile (the same
+function on the same data: the same regions in the same order); a point known to satisfy
+every candidate row of an unfinished region is inside it without waiting for its facets.
+So is the Chebyshev LP of a region shown full-dimensional by a ball of radius ``DEEP`` ≫
+``R_MIN`` around a probe point (the LP would accept it; if Clarabel fails on it after all,
+the exploration is repeated with every LP solved on the spot).
 """
 
 from __future__ import annotations
@@ -29,19 +37,27 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import HalfspaceIntersection, QhullError
 
 from mca_server.errors import BuildError
+from mca_server.facets import FacetJobs
 from mca_server.problem import MpQp
-from mca_server.qp import LpCounter, QpSolver, chebyshev_ball, solve_lp
+from mca_server.qp import LpCounter, QpSolver, chebyshev_ball
 
 F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
 
 STEP = 1e-6  # distance stepped across a facet (normalised t units)
 R_MIN = 1e-7  # Chebyshev radius below which a region is lower-dimensional (dropped)
 IN_TOL = 1e-9  # membership tolerance in normalised units
-VERT_TOL = 1e-8  # a vertex lies on a hyperplane if within this distance
 LICQ_COND = 1e11  # condition number of A_𝒜 H⁻¹ A_𝒜ᵀ above which LICQ is taken to fail
+PAIR_FACETS = 16  # facet rows tested first in the vectorised point location
+# a region holding the ball of radius DEEP around the point PROBE_STEP past the facet it was
+# entered by is full-dimensional: its Chebyshev LP may wait (for the helper)
+PROBE_STEP = 1e-4
+DEEP = 1e-6
+# kinds of region rows: primal (inactive constraint), dual (multiplier ≥ 0), box
+KIND_PRIMAL, KIND_DUAL, KIND_BOX = 0, 1, 2
+KIND_NAMES = ("p", "d", "b")
 
 
 @dataclass
@@ -60,6 +76,11 @@ class Region:
     kinds: list[list[tuple[str, int]]] = field(repr=False, default_factory=list)
     centres_t: F64 = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
     hkeys: list[tuple[float, ...]] = field(repr=False, default_factory=list)  # rounded [g, w]
+
+
+class _DeferredLpError(Exception):
+    """A Chebyshev LP left to the helper failed although its region holds a ball (a
+    Clarabel failure): the exploration is repeated with every LP solved on the spot."""
 
 
 @dataclass
@@ -99,10 +120,11 @@ class _Scaled:
         self.qp = QpSolver(self.H, self.A, tight=False)
         self._aff_cache: dict[tuple[int, ...], tuple[F64, F64, F64, F64] | None] = {}
         # rows() is a pure function of the active set: memoised
-        self._rows_cache: dict[tuple[int, ...], tuple[F64, F64, list[tuple[str, int]]] | None] = {}
+        self._rows_cache: dict[tuple[int, ...], tuple[F64, F64, I64] | None] = {}
         box = np.vstack([np.eye(n), -np.eye(n)])
         self.box_g = box
         self.box_w = np.ones(2 * n)
+        self.box_kinds = np.stack([np.full(2 * n, KIND_BOX), np.arange(2 * n)], axis=1)
 
     def to_theta(self, t: F64) -> F64:
         return self.c + self.d * t
@@ -132,7 +154,7 @@ class _Scaled:
             Zt = -self.Hinv @ self.F
             z0 = -self.Hinv @ self.f
             return Zt, z0, np.zeros((0, self.n)), np.zeros(0)
-        if any(self.theta_only[i] for i in idx):
+        if self.theta_only[idx].any():
             return None
         Aa = self.A[idx]
         HA = self.Hinv @ Aa.T
@@ -151,9 +173,10 @@ class _Scaled:
 
     def rows(
         self, active: tuple[int, ...], aff: tuple[F64, F64, F64, F64]
-    ) -> tuple[F64, F64, list[tuple[str, int]]] | None:
-        """All candidate rows g·t ≤ w of the region (unit norm), or None if empty.
-        ``aff`` must be ``self.affine(active)``; the result is shared (do not modify it)."""
+    ) -> tuple[F64, F64, I64] | None:
+        """All candidate rows g·t ≤ w of the region (unit norm) and their kinds (rows
+        [KIND_*, constraint or box row]), or None if empty. ``aff`` must be
+        ``self.affine(active)``; the result is shared (do not modify it)."""
         if active in self._rows_cache:
             return self._rows_cache[active]
         out = self._rows(active, aff)
@@ -164,98 +187,32 @@ class _Scaled:
 
     def _rows(
         self, active: tuple[int, ...], aff: tuple[F64, F64, F64, F64]
-    ) -> tuple[F64, F64, list[tuple[str, int]]] | None:
+    ) -> tuple[F64, F64, I64] | None:
         Zt, z0, Lt, l0 = aff
-        act = set(active)
-        inact = [j for j in range(self.m) if j not in act]
-        gp = self.A[inact] @ Zt - self.S[inact]
-        wp = self.b[inact] - self.A[inact] @ z0
+        is_act = np.zeros(self.m, dtype=bool)
+        is_act[list(active)] = True
+        inact = np.flatnonzero(~is_act)
+        a_in = self.A[inact]
+        gp = a_in @ Zt - self.S[inact]
+        wp = self.b[inact] - a_in @ z0
         g = np.vstack([gp, -Lt, self.box_g])
         w = np.concatenate([wp, l0, self.box_w])
-        kinds = (
-            [("p", j) for j in inact]
-            + [("d", i) for i in active]
-            + [("b", k) for k in range(2 * self.n)]
+        act_idx = np.array(active, dtype=np.int64)
+        kinds = np.vstack(
+            [
+                np.stack([np.full(inact.size, KIND_PRIMAL), inact], axis=1),
+                np.stack([np.full(act_idx.size, KIND_DUAL), act_idx], axis=1),
+                self.box_kinds,
+            ]
         )
         nrm = np.linalg.norm(g, axis=1)
         const = nrm < 1e-10
-        if np.any(w[const] < -IN_TOL):
+        if (w[const] < -IN_TOL).any():
             return None
         keep = ~const
         g = g[keep] / nrm[keep, None]
         w = w[keep] / nrm[keep]
-        kinds = [k for k, kp in zip(kinds, keep, strict=True) if kp]
-        return g, w, kinds
-
-
-def _facets_by_vertices(g: F64, w: F64, centre: F64) -> tuple[NDArray[np.bool_], F64, F64] | None:
-    """Facet mask, facet centres and vertices via qhull, or None if qhull fails."""
-    n = g.shape[1]
-    try:
-        hs = HalfspaceIntersection(np.hstack([g, -w[:, None]]), centre)
-    except (QhullError, ValueError):
-        return None
-    verts = hs.intersections
-    if not np.all(np.isfinite(verts)):
-        return None
-    verts = np.unique(np.round(verts, 12), axis=0)
-    slack = verts @ g.T - w  # [v, m]
-    if np.max(slack) > 1e-7:
-        return None  # inconsistent vertex set
-    tight = slack > -VERT_TOL
-    counts = tight.sum(axis=0)
-    # qhull's non-redundant halfspaces (vertices of the dual hull), confirmed by having at
-    # least n vertices on the hyperplane
-    mask = np.zeros(g.shape[0], dtype=bool)
-    on_hull = {int(i) for facet in hs.dual_facets for i in facet}
-    mask[sorted(on_hull)] = True
-    mask &= counts >= n
-    tw = tight[:, mask].astype(np.float64)
-    centres = np.zeros_like(g)
-    centres[mask] = (tw.T @ verts) / counts[mask][:, None]
-    return mask, centres, verts
-
-
-def _facets_1d(g: F64, w: F64) -> tuple[NDArray[np.bool_], F64, F64]:
-    """One parameter: the region is an interval; its facets are the tightest end rows."""
-    a = g[:, 0]
-    up, dn = np.nonzero(a > 0)[0], np.nonzero(a < 0)[0]
-    hi_j = up[np.argmin(w[up] / a[up])]
-    lo_j = dn[np.argmax(w[dn] / a[dn])]
-    hi, lo = w[hi_j] / a[hi_j], w[lo_j] / a[lo_j]
-    mask = np.zeros(g.shape[0], dtype=bool)
-    mask[[hi_j, lo_j]] = True
-    centres = np.zeros_like(g)
-    centres[hi_j, 0], centres[lo_j, 0] = hi, lo
-    return mask, centres, np.array([[lo], [hi]])
-
-
-def _facets_by_lp(g: F64, w: F64) -> tuple[NDArray[np.bool_], F64]:
-    """Facet mask and facet centres with Clarabel LPs (fallback)."""
-    m, n = g.shape
-    mask = np.zeros(m, dtype=bool)
-    centres = np.zeros_like(g)
-    for j in range(m):
-        w2 = w.copy()
-        w2[j] += 1.0
-        res = solve_lp(-g[j], g, w2)
-        if res.status == "optimal" and -res.value > w[j] + 1e-8:
-            # centre of the facet: Chebyshev ball of the facet inside its hyperplane
-            others = np.delete(np.arange(m), j)
-            ge = np.vstack([g[others], g[j : j + 1], -g[j : j + 1]])
-            we = np.concatenate([w[others], [w[j], -w[j]]])
-            norms = np.linalg.norm(g[others] - np.outer(g[others] @ g[j], g[j]), axis=1)
-            aub = np.zeros((ge.shape[0] + 1, n + 1))
-            aub[:, :n] = np.vstack([ge, np.zeros((1, n))])
-            aub[: len(others), n] = norms
-            aub[-1, n] = -1.0
-            c = np.zeros(n + 1)
-            c[n] = -1.0
-            r2 = solve_lp(c, aub, np.concatenate([we, [0.0]]))
-            if r2.status == "optimal" and r2.x[n] > 1e-10:
-                mask[j] = True
-                centres[j] = r2.x[:n]
-    return mask, centres
+        return g, w, kinds[keep]
 
 
 class _Index:
@@ -270,6 +227,7 @@ class _Index:
         self.w = np.ones((self.cap, self.k))
         self.lo = np.zeros((self.cap, n))
         self.hi = np.zeros((self.cap, n))
+        self.nf = np.zeros(self.cap, dtype=np.int64)  # facets of each region
         self.size = 0
 
     def add(self, g: F64, w: F64, lo: F64, hi: F64) -> None:
@@ -282,12 +240,12 @@ class _Index:
             self.g, self.w, self.k = g2, w2, k2
         if self.size == self.cap:
             self.cap *= 2
-            for name in ("g", "w", "lo", "hi"):
+            for name in ("g", "w", "lo", "hi", "nf"):
                 arr = getattr(self, name)
                 big = (
                     np.ones((self.cap, *arr.shape[1:]))
                     if name == "w"
-                    else np.zeros((self.cap, *arr.shape[1:]))
+                    else np.zeros((self.cap, *arr.shape[1:]), dtype=arr.dtype)
                 )
                 big[: self.size] = arr
                 setattr(self, name, big)
@@ -296,6 +254,7 @@ class _Index:
         self.w[i, :kf] = w
         self.lo[i] = lo - 1e-9
         self.hi[i] = hi + 1e-9
+        self.nf[i] = kf
         self.size += 1
 
     def locate(self, pts: F64, tol: float = IN_TOL) -> NDArray[np.int64]:
@@ -333,11 +292,24 @@ class _Index:
             if pi.size == 0:
                 continue
             ri = cand[rj]
-            viol = np.einsum("pkn,pn->pk", self.g[ri], p[pi]) - self.w[ri]
-            ok = viol.max(axis=1) <= tol
+            ok = self._inside_pairs(ri, p[pi], tol)
             pi, ri = pi[ok], ri[ok]
             out[sel[pi[::-1]]] = ri[::-1]  # first region wins
         return out
+
+    def _inside_pairs(self, ri: NDArray[np.int64], x: F64, tol: float) -> NDArray[np.bool_]:
+        """Is x[i] in region ri[i]? The first PAIR_FACETS rows of every pair are tested
+        first, the rest (padding beyond a region's own facets holds anywhere) only for the
+        pairs that pass them and have more facets."""
+        k0 = min(self.k, PAIR_FACETS)
+        viol = np.einsum("pkn,pn->pk", self.g[ri, :k0], x) - self.w[ri, :k0]
+        ok: NDArray[np.bool_] = viol.max(axis=1) <= tol
+        more = np.flatnonzero(ok & (self.nf[ri] > k0))
+        if more.size:
+            r2 = ri[more]
+            viol = np.einsum("pkn,pn->pk", self.g[r2, k0:], x[more]) - self.w[r2, k0:]
+            ok[more] = viol.max(axis=1) <= tol
+        return ok
 
 
 class _Progress:
@@ -377,6 +349,11 @@ class Explorer:
         self.boundary: set[tuple[float, ...]] = set()  # hyperplanes proven to bound K
         self.index = _Index(self.s.n)
         self.queue: deque[int] = deque()
+        # regions whose facets are still being computed: (affine law, rows g, w, kinds)
+        self._unfinished: dict[int, tuple[Any, F64, F64, list[tuple[str, int]]]] = {}
+        self._boxes: dict[int, tuple[F64, F64]] = {}  # bounding boxes (t) not yet indexed
+        self.facet_jobs = FacetJobs(helper=False)
+        self.defer_lps = False
         show = sys.stderr.isatty() if progress is None else progress
         self.bar = _Progress(show)
         self.stats: dict[str, Any] = {
@@ -401,11 +378,13 @@ class Explorer:
         if status != "optimal":
             return None
         scale = max(1.0, float(np.max(lam)))
-        strong = [i for i in range(self.s.m) if lam[i] > 1e-6 * scale]
-        weak = [i for i in np.argsort(slack) if slack[i] < 1e-6 and i not in strong]
+        strong: list[int] = np.flatnonzero(lam > 1e-6 * scale).tolist()
+        by_slack = np.argsort(slack)
+        is_strong = set(strong)
+        weak = [i for i in by_slack[slack[by_slack] < 1e-6].tolist() if i not in is_strong]
         cands: list[tuple[int, ...]] = [tuple(strong)]
         for k in range(1, len(weak) + 1):
-            cands.append(tuple(sorted(strong + [int(i) for i in weak[:k]])))
+            cands.append(tuple(sorted(strong + weak[:k])))
         for i in sorted(strong, key=lambda i: lam[i]):
             cands.append(tuple(j for j in strong if j != i))
         for act in cands:
@@ -421,11 +400,12 @@ class Explorer:
         if rows is None:
             return False
         g, w, _ = rows
-        return bool(np.max(g @ t - w) <= tol)
+        return bool((g @ t - w).max() <= tol)
 
     # -- region construction --------------------------------------------------------
-    def add_region(self, act: tuple[int, ...]) -> int | None:
-        """Build and store the region of act; None if empty/lower-dimensional/LICQ fails."""
+    def add_region(self, act: tuple[int, ...], probe: tuple[F64, F64] | None = None) -> int | None:
+        """Build and store the region of act; None if empty/lower-dimensional/LICQ fails.
+        ``probe`` (point, direction): where a point deep inside the region may be found."""
         if act in self.by_active:
             return self.by_active[act]
         if act in self.rejected:
@@ -437,27 +417,54 @@ class Explorer:
         if rows is None:
             self.rejected.add(act)
             return None
-        g, w, kinds = rows
+        g, w, kind_rows = rows
         # rows the box alone proves redundant (max over the box of g·t is Σ|g|)
         box_red = np.abs(g).sum(axis=1) <= w - 1e-9
-        box_red[[k[0] == "b" for k in kinds]] = False
+        box_red[kind_rows[:, 0] == KIND_BOX] = False
         keep = ~box_red
         g, w = g[keep], w[keep]
-        kinds = [k for k, kp in zip(kinds, keep, strict=True) if kp]
-        ball = chebyshev_ball(g, w, r_max=1.0)
-        if ball is None or ball[1] < R_MIN:
-            self.stats["lower_dim_dropped"] += 1
-            self.rejected.add(act)
-            return None
-        centre, radius = ball
-        res = _facets_1d(g, w) if self.s.n == 1 else _facets_by_vertices(g, w, centre)
-        verts: F64 | None
-        if res is None:
+        kinds = [(KIND_NAMES[c], int(i)) for c, i in kind_rows[keep].tolist()]
+        ball = None
+        if not self._deep_inside(g, w, probe):
+            ball = chebyshev_ball(g, w, r_max=1.0)
+            if ball is None or ball[1] < R_MIN:
+                self.stats["lower_dim_dropped"] += 1
+                self.rejected.add(act)
+                return None
+        idx = len(self.regions)
+        empty = np.zeros((0, self.s.n + 1))
+        self.regions.append(Region(act, empty, empty, None, np.zeros(self.s.n), 0.0))
+        self.by_active[act] = idx
+        self._unfinished[idx] = (aff, g, w, kinds)
+        self.facet_jobs.submit(idx, g, w, ball)
+        self.queue.append(idx)
+        return idx
+
+    def _deep_inside(self, g: F64, w: F64, probe: tuple[F64, F64] | None) -> bool:
+        """True if a ball of radius DEEP (≫ R_MIN) around a probe point lies in
+        {t : g t ≤ w} (unit rows): the region is then full-dimensional whatever its
+        Chebyshev LP gives, and the LP is left to the helper (``_DeferredLpError`` if it
+        fails after all). Only with a helper and ``defer_lps``."""
+        if probe is None or not (self.defer_lps and self.facet_jobs.helper):
+            return False
+        t = np.clip(probe[0] + PROBE_STEP * probe[1], -1.0, 1.0)
+        return bool((w - g @ t).min() >= DEEP)
+
+    def _finish(self, idx: int) -> None:
+        """Complete region idx from its facets (computed by the facet jobs)."""
+        if idx not in self._unfinished:
+            return
+        aff, g, w, kinds = self._unfinished.pop(idx)
+        ball, res, helper_lps = self.facet_jobs.get(idx)
+        LpCounter.lps += helper_lps
+        if ball is None or ball[1] < R_MIN or res is None:
+            raise _DeferredLpError(idx)  # cannot be: the region holds a ball of radius DEEP
+        region = self.regions[idx]
+        region.centre, region.radius_t = self.s.to_theta(ball[0]), ball[1]
+        mask, fcent, verts, failed, _lps = res
+        if failed:
             self.stats["qhull_fallbacks"] += 1
-            mask, fcent = _facets_by_lp(g, w)
-            verts = None
-        else:
-            mask, fcent, verts = res
+        mask = mask.copy()
         # merge coincident facets (same hyperplane from several rows): keep one, remember
         # every row on it (the neighbour across changes all of them)
         first: dict[tuple[float, ...], int] = {}
@@ -474,30 +481,23 @@ class Explorer:
                 merged[int(j)] = [kinds[j]]
         fk = [merged[int(j)] for j in np.nonzero(mask)[0]]
         g, w, fcent = g[mask], w[mask], fcent[mask]
-        region = self._physical(act, aff, g, w, verts, centre, radius)
+        region.facets, region.law, region.vertices = self._physical(aff, g, w, verts)
         region.g_t, region.w_t, region.kinds, region.centres_t = g, w, fk, fcent
         region.hkeys = [tuple(r) for r in np.round(np.hstack([g, w[:, None]]), 8).tolist()]
-        idx = len(self.regions)
-        self.regions.append(region)
-        self.by_active[act] = idx
         if verts is None:
-            lo, hi = -np.ones(self.s.n), np.ones(self.s.n)
+            self._boxes[idx] = (-np.ones(self.s.n), np.ones(self.s.n))
         else:
-            lo, hi = verts.min(axis=0), verts.max(axis=0)
-        self.index.add(g, w, lo, hi)
-        self.queue.append(idx)
-        return idx
+            self._boxes[idx] = (verts.min(axis=0), verts.max(axis=0))
 
-    def _physical(
-        self,
-        act: tuple[int, ...],
-        aff: Any,
-        g: F64,
-        w: F64,
-        verts: F64 | None,
-        centre: F64,
-        radius: float,
-    ) -> Region:
+    def _sync_index(self) -> None:
+        """Finish every region and add the new ones to the point-location index, in order."""
+        for idx in range(self.index.size, len(self.regions)):
+            self._finish(idx)
+            lo, hi = self._boxes.pop(idx)
+            self.index.add(self.regions[idx].g_t, self.regions[idx].w_t, lo, hi)
+
+    def _physical(self, aff: Any, g: F64, w: F64, verts: F64 | None) -> tuple[F64, F64, F64 | None]:
+        """Facets [a, c] (unit-norm rows), law [F, g] and vertices of a region in θ."""
         s = self.s
         a = g / s.d[None, :]
         c = w + a @ s.c
@@ -509,14 +509,7 @@ class Explorer:
         gl = du * z0 - Fl @ s.c
         law = np.hstack([Fl, gl[:, None]])
         v_phys = None if verts is None else s.c + verts * s.d
-        return Region(
-            act,
-            np.ascontiguousarray(facets),
-            np.ascontiguousarray(law),
-            v_phys,
-            s.to_theta(centre),
-            radius,
-        )
+        return np.ascontiguousarray(facets), np.ascontiguousarray(law), v_phys
 
     # -- exploration ------------------------------------------------------------------
     def seed_at(self, t: F64) -> bool:
@@ -541,7 +534,7 @@ class Explorer:
         self.stats["facet_steps"] += 1
         gj = region.g_t[j]
         t_cross = region.centres_t[j] + STEP * gj
-        if np.any(np.abs(t_cross) > 1.0):
+        if (np.abs(t_cross) > 1.0).any():
             t_cross = np.clip(t_cross, -1.0, 1.0)
             if gj @ t_cross - region.w_t[j] <= 0:
                 return  # the facet meets the box there; nothing lies across inside it
@@ -565,7 +558,8 @@ class Explorer:
                 if abs(ck) > 1e-9
             ]
         for k, cand in enumerate(guesses):
-            if self._try_neighbour(cand, region.centres_t[j] if k == 0 else None, t_cross):
+            centre = region.centres_t[j] if k == 0 else None
+            if self._try_neighbour(cand, centre, t_cross, probe=(t_cross, gj)):
                 return
         # fallback: Clarabel at the point across, its optimal active set
         self.stats["steps_by_qp"] += 1
@@ -591,7 +585,13 @@ class Explorer:
             # region; a hole left here would be found by the sampling certificate
             self.stats["steps_unresolved"] += 1
 
-    def _try_neighbour(self, cand: tuple[int, ...], centre: F64 | None, t_cross: F64) -> bool:
+    def _try_neighbour(
+        self,
+        cand: tuple[int, ...],
+        centre: F64 | None,
+        t_cross: F64,
+        probe: tuple[F64, F64] | None = None,
+    ) -> bool:
         """True if the region of cand holds t_cross (adding it if new)."""
         known = self.by_active.get(cand)
         if known is not None:
@@ -603,19 +603,26 @@ class Explorer:
             or (centre is not None and self._holds(cand, centre, tol=1e-8))
         ):
             return False
-        r = self.add_region(cand)
+        r = self.add_region(cand, probe)
         if r is None:
             return False
         self.stats["steps_by_neighbour"] += 1
         return self._inside(r, t_cross)
 
     def _inside(self, r: int, t: F64) -> bool:
+        pending = self._unfinished.get(r)
+        if pending is not None:
+            # the facets are among these rows: holding them all is holding the facets
+            if (pending[1] @ t - pending[2]).max() <= IN_TOL:
+                return True
+            self._finish(r)
         reg = self.regions[r]
-        return bool(np.max(reg.g_t @ t - reg.w_t) <= IN_TOL)
+        return bool((reg.g_t @ t - reg.w_t).max() <= IN_TOL)
 
     def drain(self) -> None:
         while self.queue:
             r = self.queue.popleft()
+            self._finish(r)
             region = self.regions[r]
             for j in range(len(region.kinds)):
                 self._step(region, j)
@@ -624,7 +631,19 @@ class Explorer:
                 f"LPs {LpCounter.lps - self._lp0}, QPs {self.s.qp.solves}"
             )
 
-    def run(self) -> MpQpSolution:
+    def run(self, *, helper: bool = False, defer_lps: bool = True) -> MpQpSolution:
+        """Explore; with ``helper``, the facets of new regions are computed in a forked
+        helper process meanwhile (same results, see ``facets.FacetJobs``), and with
+        ``defer_lps`` also the Chebyshev LPs of regions known to be full-dimensional
+        (``_deep_inside``; raises ``_DeferredLpError`` if one fails)."""
+        self.facet_jobs = FacetJobs(helper=helper)
+        self.defer_lps = defer_lps
+        try:
+            return self._run()
+        finally:
+            self.facet_jobs.close()
+
+    def _run(self) -> MpQpSolution:
         t0 = time.perf_counter()
         self._lp0 = LpCounter.lps
         n = self.s.n
@@ -642,12 +661,14 @@ class Explorer:
         while True:
             rounds += 1
             pts = self.rng.uniform(-1.0, 1.0, (self.coverage_points, n))
+            self._sync_index()
             where = self.index.locate(pts)
             missing = pts[where < 0]
             n_checked += pts.shape[0]
             new = 0
             n_before = len(self.regions)
             for t in missing:
+                self._sync_index()
                 if len(self.regions) > n_before and int(self.index.locate(t[None, :])[0]) >= 0:
                     continue
                 act = self.active_at(t)
@@ -658,10 +679,13 @@ class Explorer:
                     new += 1
                     self.stats["coverage_seeds"] += 1
                     self.drain()
-                elif int(self.index.locate(t[None, :])[0]) < 0:
-                    self.stats["unresolved_points"] += 1
+                else:
+                    self._sync_index()
+                    if int(self.index.locate(t[None, :])[0]) < 0:
+                        self.stats["unresolved_points"] += 1
             if new == 0 or rounds >= 20:
                 break
+        self._sync_index()
         if not self.regions:
             raise BuildError(f"axis '{self.p.axis}': the mp-QP is infeasible on the whole box")
         n_facets = sum(r.facets.shape[0] for r in self.regions)
@@ -685,7 +709,20 @@ class Explorer:
 
 
 def solve_mpqp(
-    p: MpQp, *, progress: bool | None = None, seed: int = 0, coverage_points: int = 20_000
+    p: MpQp,
+    *,
+    progress: bool | None = None,
+    seed: int = 0,
+    coverage_points: int = 20_000,
+    helper: bool = False,
 ) -> MpQpSolution:
-    """All full-dimensional critical regions of ``p`` covering its feasible parameter set."""
-    return Explorer(p, progress=progress, seed=seed, coverage_points=coverage_points).run()
+    """All full-dimensional critical regions of ``p`` covering its feasible parameter set.
+    ``helper``: compute the facets of new regions in a forked helper process (uses a second
+    core; the same regions in the same order either way; keep False in a process that has
+    other threads)."""
+    try:
+        explorer = Explorer(p, progress=progress, seed=seed, coverage_points=coverage_points)
+        return explorer.run(helper=helper)
+    except _DeferredLpError:  # the same exploration with every LP solved on the spot
+        explorer = Explorer(p, progress=progress, seed=seed, coverage_points=coverage_points)
+        return explorer.run(helper=helper, defer_lps=False)

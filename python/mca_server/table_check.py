@@ -23,6 +23,7 @@ DTYPES: dict[str, np.dtype[Any]] = {
     "f64": np.dtype("<f8"),
     "u32": np.dtype("<u4"),
     "i32": np.dtype("<i4"),
+    "u64": np.dtype("<u8"),
 }
 DTYPE_OF: dict[str, str] = dict(ARRAY_FIELDS)
 MODELS = ("2dof", "1dof")
@@ -52,6 +53,7 @@ def expected_shapes(counts: dict[str, int]) -> dict[str, tuple[int, ...]]:
         "tree_children": (nn, 2),
         "leaf_offsets": (nl + 1,),
         "leaf_regions": (-1,),
+        "leaf_facet_skip": (-1,),
     }
 
 
@@ -138,6 +140,7 @@ def check_axis(axis: AxisTable) -> None:
     _check_index(where, "active", axis.active, counts["n_constraints"], "constraint")
     _check_index(where, "leaf_regions", axis.leaf_regions, counts["n_regions"], "region")
     _check_tree(where, axis.tree_children, counts["n_nodes"], counts["n_leaves"])
+    _check_skip(where, axis)
 
 
 def _check_fields(axis: AxisTable, where: str) -> None:
@@ -261,3 +264,27 @@ def tree_stats(axis: AxisTable) -> tuple[int, int]:
     offsets = axis.leaf_offsets.astype(np.int64)
     leaf_facets = cum[offsets[1:]] - cum[offsets[:-1]]
     return int(depths.max()), int((depths + leaf_facets).max())
+
+
+def _check_skip(where: str, axis: AxisTable) -> None:
+    """``leaf_facet_skip`` is empty or one mask per ``leaf_regions`` entry, each naming only
+    facets its region has (bit j < the region's facet count)."""
+    skip = axis.leaf_facet_skip
+    if skip.shape[0] == 0:
+        return
+    if skip.shape[0] != axis.leaf_regions.shape[0]:
+        raise TableError(
+            f"{where}: array 'leaf_facet_skip' has {skip.shape[0]} masks, expected 0 or one "
+            f"per leaf_regions entry ({axis.leaf_regions.shape[0]})"
+        )
+    counts = np.diff(axis.region_facet_offsets.astype(np.int64))[axis.leaf_regions]
+    room = np.where(
+        counts >= 64, np.uint64(0), ~np.uint64(0) << np.minimum(counts, 63).astype(np.uint64)
+    )
+    bad = np.nonzero(skip & room)[0]
+    if bad.size:
+        k = int(bad[0])
+        raise TableError(
+            f"{where}: leaf_facet_skip[{k}] = {int(skip[k]):#x} names a facet its region "
+            f"{int(axis.leaf_regions[k])} does not have ({int(counts[k])} facets)"
+        )

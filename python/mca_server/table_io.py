@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 import mca_server
-from mca_server.axis_table import ARRAY_FIELDS, AxisTable
+from mca_server.axis_table import ARRAY_FIELDS, OPTIONAL_ARRAYS, AxisTable
 from mca_server.config import Config
 from mca_server.errors import TableError
 from mca_server.table_check import (
@@ -34,7 +34,7 @@ from mca_server.table_check import (
 
 MAGIC = b"\x89MCAT\r\n\x1a"
 FORMAT_MAJOR = 1
-FORMAT_MINOR = 0
+FORMAT_MINOR = 1
 # magic, format_major, format_minor, meta_len, payload_len, config_hash, producer
 HEADER = struct.Struct("<8sHHIQ32s16s")
 HEADER_LEN = HEADER.size  # 72
@@ -353,6 +353,7 @@ def _axis(meta: Any, index: int, payload: memoryview) -> AxisTable:
     out = {
         name: _array(where, name, dtype, arrays.get(name), shapes[name], payload)
         for name, dtype in ARRAY_FIELDS
+        if name in arrays or name not in OPTIONAL_ARRAYS
     }
     _check_overlap(where, arrays)
     stats = meta.get("stats", {})
@@ -428,6 +429,8 @@ def _array(
 def _check_overlap(where: str, arrays: dict[str, Any]) -> None:
     spans = []
     for name, dtype in ARRAY_FIELDS:
+        if name not in arrays:  # an optional array absent (checked by the caller)
+            continue
         spec = arrays[name]
         nbytes = int(np.prod(spec["shape"], dtype=np.int64)) * DTYPES[dtype].itemsize
         if nbytes:

@@ -10,8 +10,14 @@ neighbouring region there, which the leaf lists (or within that distance of the 
 set's boundary). Regions touching a hyperplane are therefore not duplicated. A region whose
 vertices are unknown (qhull failed) is listed on both sides.
 
+A split is accepted only if both sides shrink and together list at most ``DUP_LIMIT`` times
+the node's regions; nodes of fewer than ``MIN_SPLIT`` regions are leaves.
+``order_for_queries`` then orders candidates and facets and computes the cell masks
+(``leaf_facet_skip``) from a seeded sample of the box; none of it changes an answer.
+
 Output: the flat arrays of ``docs/table-format.md`` (``tree_hyperplanes``, ``tree_children``,
-``leaf_offsets``, ``leaf_regions``) plus depth, node count and ``max_tests``.
+``leaf_offsets``, ``leaf_regions``, ``leaf_facet_skip``) plus depth, node count and
+``max_tests``.
 """
 
 from __future__ import annotations
@@ -21,11 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from mca_server.axis_table import INSIDE_TOL
+
 F64 = NDArray[np.float64]
 
 SCORE_VERTICES = 8  # vertices per region used to score candidate hyperplanes
 EXACT_CANDIDATES = 6  # best-scored candidates whose exact split is computed
 DUP_LIMIT = 1.5  # a split may list at most this times the node's regions on its two sides
+MIN_SPLIT = 4  # nodes with fewer regions are leaves: ordered by hits, their first is the answer
 SIDE_TOL = 5e-10  # side-test margin (physical, unit-norm rows); < axis_table.INSIDE_TOL
 
 
@@ -49,6 +58,7 @@ def build_tree(
     candidates: int = 400,
     seed: int = 0,
     max_depth: int = 64,
+    min_split: int = MIN_SPLIT,
 ) -> Tree:
     """Tree over regions given their facets ([k, n+1] rows ``[a, c]``) and vertices."""
     n_regions = len(facets)
@@ -114,7 +124,7 @@ def build_tree(
     while stack:
         regs, depth, parent, side = stack.pop()
         split = None
-        if regs.shape[0] > 1 and depth < max_depth:
+        if regs.shape[0] >= min_split and depth < max_depth:
             pool = np.concatenate([facets[r] for r in regs])
             pick = (
                 pool
@@ -166,3 +176,187 @@ def build_tree(
         max_tests=max(tests),
         max_leaf_regions=max(lv.shape[0] for lv in leaves),
     )
+
+
+@dataclass
+class QueryOrder:
+    """Orders that make typical queries cheap; neither changes any answer."""
+
+    leaf_regions: NDArray[np.uint32]  # each leaf's candidates, most often the answer first
+    facet_order: list[NDArray[np.int64]]  # per region: its facets, most often violated first
+    leaf_facet_skip: NDArray[np.uint64]  # per leaf_regions entry: facets the cell implies
+    samples: int
+
+
+def order_for_queries(
+    tree: Tree,
+    facets: list[F64],
+    theta_min: F64,
+    theta_max: F64,
+    *,
+    samples: int = 200_000,
+    seed: int = 0,
+) -> QueryOrder:
+    """Orders and masks that make typical queries cheap, from seeded θ uniform in the box.
+
+    The online scan (``mca_core::locate``, two passes) stops testing a candidate at its first
+    violated facet and stops the leaf at the first candidate containing θ. So: each leaf
+    lists the candidate that most often holds θ first; each leaf candidate gets the mask of
+    its facets implied by the leaf's cell (``cell_implied``: never tested there for θ in the
+    box); each region lists first the facets that its busiest leaf must test, the one that
+    most often rejects a query first, then those that leaf skips, then its box facets
+    (``box_implied``; skipped for θ in the box): the rows a query reads are then contiguous.
+    None of this changes an answer: the answer is the first containing candidate in stored
+    order, and a point on a facet shared by two candidates gets either law (the law is
+    continuous). The fallback's ties are broken by the new order (docs/table-format.md)."""
+    n = theta_min.shape[0]
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(theta_min, theta_max, size=(samples, n))
+    leaf = _leaf_of_many(tree, pts)
+    by_leaf = np.argsort(leaf, kind="stable")
+    bounds = np.searchsorted(leaf[by_leaf], np.arange(tree.n_leaves + 1))
+    offsets = tree.leaf_offsets.astype(np.int64)
+    leaf_regions = tree.leaf_regions.copy()
+    rejects = [np.zeros(f.shape[0]) for f in facets]
+    busiest = np.full(len(facets), -1, dtype=np.int64)  # leaf_regions entry of most hits
+    busiest_hits = np.zeros(len(facets), dtype=np.int64)
+    for j in np.flatnonzero(np.diff(bounds)):  # the leaves holding a sample
+        lo = offsets[j]
+        cands = tree.leaf_regions[lo : offsets[j + 1]]
+        left = pts[by_leaf[bounds[j] : bounds[j + 1]]]
+        hits = np.zeros(cands.shape[0], dtype=np.int64)
+        for k, r in enumerate(cands):
+            if left.shape[0] == 0:
+                break
+            rows = facets[int(r)]
+            violated = left @ rows[:, :n].T - rows[:, n] > INSIDE_TOL
+            outside = violated.any(axis=1)
+            hits[k] = int((~outside).sum())
+            rejects[int(r)] += violated[outside].sum(axis=0)
+            left = left[outside]
+        order = np.argsort(-hits, kind="stable")
+        leaf_regions[lo : offsets[j + 1]] = cands[order]
+        for k, h in zip(order, hits[order], strict=True):
+            if h > busiest_hits[cands[k]]:
+                busiest_hits[cands[k]], busiest[cands[k]] = h, lo + np.flatnonzero(order == k)[0]
+    implied = cell_implied(tree, leaf_regions, facets, theta_min, theta_max, pts[by_leaf], bounds)
+    facet_order = []
+    for r, f in enumerate(facets):
+        in_busiest = implied.get(int(busiest[r]), np.zeros(f.shape[0], dtype=bool))
+        facet_order.append(
+            np.lexsort((-rejects[r], in_busiest, box_implied(f, theta_min, theta_max)))
+        )
+    skip = np.zeros(leaf_regions.shape[0], dtype=np.uint64)
+    for k, mask in implied.items():
+        positions = np.flatnonzero(mask[facet_order[int(leaf_regions[k])]])
+        positions = positions[positions < 64].astype(np.uint64)
+        if positions.size:
+            skip[k] = np.bitwise_or.reduce(np.left_shift(np.uint64(1), positions))
+    return QueryOrder(np.ascontiguousarray(leaf_regions), facet_order, skip, samples)
+
+
+SKIP_MARGIN = 1e-10  # a facet is implied by a cell if its value at every cell vertex is ≤ this
+
+
+def cell_implied(
+    tree: Tree,
+    leaf_regions: NDArray[np.uint32],
+    facets: list[F64],
+    theta_min: F64,
+    theta_max: F64,
+    pts_by_leaf: F64,
+    bounds: NDArray[np.int64],
+) -> dict[int, NDArray[np.bool_]]:
+    """Per ``leaf_regions`` entry k, the facets of that candidate that hold on the whole cell
+    of the leaf (its path half-spaces and the box): ``max_v a·v − c ≤ SKIP_MARGIN`` over the
+    cell's vertices (qhull, from a sampled interior point). For θ of the box in that cell the
+    computed value is then at most SKIP_MARGIN plus rounding, below INSIDE_TOL, so the online
+    scan need not test them. Only leaves holding a sample are done (the others hold a
+    negligible share of the box and test every facet). Each result is checked on the
+    samples of its leaf; one a sample contradicts is dropped (a qhull failure)."""
+    from scipy.spatial import HalfspaceIntersection, QhullError
+
+    n = theta_min.shape[0]
+    mid, half = 0.5 * (theta_min + theta_max), 0.5 * (theta_max - theta_min)
+    box = np.vstack(
+        [np.hstack([np.eye(n), theta_max[:, None]]), np.hstack([-np.eye(n), -theta_min[:, None]])]
+    )
+    offsets = tree.leaf_offsets.astype(np.int64)
+    out: dict[int, NDArray[np.bool_]] = {}
+    cells = leaf_cells(tree, n)
+    for j in np.flatnonzero(np.diff(bounds)):  # the leaves holding a sample
+        cell, here = cells[j], pts_by_leaf[bounds[j] : bounds[j + 1]]
+        rows = np.vstack([cell, box])
+        slack = rows[:, n][None, :] - here @ rows[:, :n].T
+        inner = np.nonzero(slack.min(axis=1) > 1e-9)[0]
+        if inner.size == 0:
+            continue
+        a, c = rows[:, :n] * half, rows[:, n] - rows[:, :n] @ mid  # in [-1, 1]^n
+        scale = np.linalg.norm(a, axis=1)
+        try:
+            hs = HalfspaceIntersection(
+                np.hstack([a / scale[:, None], -(c / scale)[:, None]]),
+                (here[inner[0]] - mid) / half,
+            )
+        except (QhullError, ValueError):
+            continue
+        verts = hs.intersections * half + mid
+        for k in range(offsets[j], offsets[j + 1]):
+            f = facets[int(leaf_regions[k])]
+            implied = (verts @ f[:, :n].T - f[:, n]).max(axis=0) <= SKIP_MARGIN
+            if implied.any() and not np.any(here @ f[implied, :n].T - f[implied, n] > INSIDE_TOL):
+                out[k] = implied
+    return out
+
+
+def leaf_cells(tree: Tree, n_theta: int) -> list[F64]:
+    """Per leaf, the rows ``[a, c]`` (``a·θ ≤ c``) of its root-to-leaf path: left of node
+    k is ``h·θ ≤ c``, right is ``h·θ > c`` (closed here as ``−h·θ ≤ −c``)."""
+    cells: list[F64] = [np.zeros((0, n_theta + 1))] * tree.n_leaves
+    if tree.n_nodes == 0:
+        return cells
+    stack: list[tuple[int, list[F64]]] = [(0, [])]
+    while stack:
+        k, path = stack.pop()
+        h = tree.tree_hyperplanes[k]
+        for side, row in ((0, h), (1, -h)):
+            child = int(tree.tree_children[k, side])
+            if child < 0:
+                cells[-child - 1] = np.array([*path, row])
+            else:
+                stack.append((child, [*path, row]))
+    return cells
+
+
+def box_implied(rows: F64, theta_min: F64, theta_max: F64) -> NDArray[np.bool_]:
+    """Rows ``[a, c]`` that every θ of the box satisfies as computed: one nonzero ``a_i``
+    (the left-to-right dot product is then exactly ``a_i·θ_i``) and ``a_i·far − c ≤
+    INSIDE_TOL`` at the far end of the box. Listed last in each region, they are skipped by
+    the online scan for θ inside the box (``mca_core::table``, the same test)."""
+    n = theta_min.shape[0]
+    a = rows[:, :n]
+    single = np.count_nonzero(a, axis=1) == 1
+    i = np.argmax(a != 0, axis=1)
+    ai = a[np.arange(rows.shape[0]), i]
+    far = np.where(ai > 0, theta_max[i], theta_min[i])
+    return np.asarray(single & (ai * far - rows[:, n] <= INSIDE_TOL))
+
+
+def _leaf_of_many(tree: Tree, pts: F64) -> NDArray[np.int64]:
+    """The leaf of every row of ``pts`` (the descent of ``AxisTable.leaf_of``, vectorised;
+    a point exactly on a hyperplane may differ in rounding, which only affects the order)."""
+    n = pts.shape[1]
+    leaf = np.zeros(pts.shape[0], dtype=np.int64)
+    if tree.n_nodes == 0:
+        return leaf
+    node = np.zeros(pts.shape[0], dtype=np.int64)
+    active = np.arange(pts.shape[0])
+    while active.size:
+        h = tree.tree_hyperplanes[node[active]]
+        left = np.einsum("ij,ij->i", h[:, :n], pts[active]) <= h[:, n]
+        child = tree.tree_children[node[active], np.where(left, 0, 1)].astype(np.int64)
+        done = child < 0
+        leaf[active[done]] = -child[done] - 1
+        node[active[~done]] = child[~done]
+        active = active[~done]
+    return leaf

@@ -14,19 +14,29 @@ At ``n_points`` seeded uniform random θ in the box plus every region's Chebyshe
   the boundary of the feasible set, where ``margin = max {s : Az + s ≤ b + Sθ}`` (rows of
   unit norm) is computed by a Clarabel LP; their number is reported.
 
-Batched: one Clarabel solver object is reused for every point (only ``q`` and ``b`` change),
-the solves run in chunks on up to ``workers`` processes, the first KKT polish guess of all
-points is certified with one factorisation per distinct active set (``qp.kkt_certify_batch``),
-and the table is evaluated at all points at once (``evaluate_all``: the same tree descent
-and the same sequential sums as ``AxisTable.locate``/``law_at``, bit for bit). Points the
-batch does not settle go through the scalar path (``qp.polish``, tight tolerances).
+Batched: one Clarabel solver object is reused for every block of ``SOLVE_BLOCK`` points
+(only ``q`` and ``b`` change), the blocks run on up to ``workers`` processes, the first KKT
+polish guess of all points is certified with one factorisation per distinct active set
+(``qp.kkt_certify_batch``), and the table is evaluated at all points at once
+(``evaluate_all``: the same tree descent and the same sequential sums as
+``AxisTable.locate``/``law_at``, bit for bit). Points the batch does not settle go through
+the scalar path (``qp.polish``, tight tolerances).
+
+The solves and their polish depend on the QP and the points only, not on the table:
+``ReferenceSolves`` runs them in a background process while the table is being built
+(the random points from the start, the Chebyshev centres once the mp-QP is solved), and
+``verify_table(..., references=...)`` then only evaluates the table and compares. The
+results are the same arithmetic either way, for any number of workers.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
 import time
-from concurrent.futures import ProcessPoolExecutor
+import weakref
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any
@@ -45,6 +55,9 @@ BOOL = NDArray[np.bool_]
 REL_TOL = 1e-6
 BAND_TOL = 1e-7
 _CHUNK_ELEMS = 2_000_000  # points × facet rows evaluated at once in a leaf
+# points per Clarabel solver object: an updated solver's results depend (in the last bits)
+# on the data it was created with, so fixed blocks make them independent of the workers
+SOLVE_BLOCK = 1024
 
 # status codes of the batched solves
 _OPTIMAL, _INFEASIBLE, _FAILED = 0, 1, 2
@@ -190,10 +203,23 @@ def evaluate_all(table: AxisTable, pts: F64) -> tuple[F64, BOOL]:
     return u, defined
 
 
-# -- Clarabel solves in chunks -----------------------------------------------------------
+# -- reference solutions: Clarabel solves and KKT polish (independent of the table) ------
 
 
 _Solved = tuple[NDArray[np.int8], F64, F64, F64, dict[int, str]]
+QpData = tuple[F64, F64, F64, F64, F64, F64]  # H, F, f, A, b, S of the mp-QP
+
+
+@dataclass
+class _Reference:
+    """Fresh Clarabel solutions at a list of points (rows), polished where certified."""
+
+    status: NDArray[np.int8]  # after the tight re-solve where the polish failed
+    x: F64  # Clarabel's solution (raw, or tight where re-solved)
+    x_polished: F64  # NaN where not polished
+    polished: BOOL
+    details: dict[int, str]  # Clarabel's status text where the default solve failed
+    solve_time_s: float  # default-tolerance solves (summed over processes)
 
 
 def _solve_chunk(H: F64, A: F64, Q: F64, R: F64, tight: bool) -> _Solved:
@@ -217,6 +243,90 @@ def _solve_chunk(H: F64, A: F64, Q: F64, R: F64, tight: bool) -> _Solved:
     return codes, X, lam, slack, details
 
 
+def _qp_rows(qp: QpData, pts: F64) -> tuple[F64, F64]:
+    """(Q, R): the linear term and the right-hand side of the QP at every row of pts."""
+    _H, F, f, _A, b, S = qp
+    return pts @ F.T + f, b + pts @ S.T
+
+
+def _polish_all(qp: QpData, Q: F64, R: F64, solved: _Solved, solve_time_s: float) -> _Reference:
+    """KKT polish: the first guess (λ > s) of every optimal point in one batch, the scalar
+    polish and the tight solver where the batch does not certify it."""
+    H, A = qp[0], qp[3]
+    codes, X, LAM, SL, details = solved
+    n_pts = Q.shape[0]
+    status = codes.copy()
+    Xs = X.copy()
+    Xpol = np.full((n_pts, H.shape[0]), np.nan)
+    polished = np.zeros(n_pts, dtype=bool)
+    opt = np.flatnonzero(codes == _OPTIMAL)
+    if opt.size:
+        ok, x_ok = kkt_certify_batch(H, Q[opt], A, R[opt], LAM[opt] > SL[opt])
+        Xpol[opt[ok]] = x_ok[ok]
+        polished[opt[ok]] = True
+    tight_solver: QpSolver | None = None
+    for i in np.flatnonzero(~polished & (codes != _INFEASIBLE)):
+        q, rhs = Q[i], R[i]
+        pol: QpResult | None = None
+        if codes[i] == _OPTIMAL:
+            pol = polish(H, q, A, rhs, QpResult("optimal", X[i], LAM[i], SL[i]))
+        if pol is None:
+            if tight_solver is None:
+                tight_solver = QpSolver(H, A, tight=True)
+            tight = tight_solver.solve(q, rhs)
+            if tight.status != "failed":
+                status[i] = _CODE[tight.status]
+                Xs[i] = tight.x if tight.x.shape == Xs[i].shape else np.nan
+                if tight.status == "optimal":
+                    pol = polish(H, q, A, rhs, tight)
+        if pol is not None:
+            Xpol[i], polished[i] = pol.x, True
+    return _Reference(status, Xs, Xpol, polished, details, solve_time_s)
+
+
+def _block_bounds(n_pts: int) -> list[tuple[int, int]]:
+    """Row ranges of the solve blocks of a point group (each gets a fresh solver)."""
+    return [(lo, min(n_pts, lo + SOLVE_BLOCK)) for lo in range(0, max(n_pts, 1), SOLVE_BLOCK)]
+
+
+def _solve_blocks(H: F64, A: F64, blocks: list[tuple[F64, F64]]) -> list[_Solved]:
+    """``_solve_chunk`` of every (Q, R) block, a fresh solver each."""
+    return [_solve_chunk(H, A, q, r, False) for q, r in blocks]
+
+
+def _join(outs: list[_Solved]) -> _Solved:
+    """Consecutive solved blocks as one."""
+    offs = np.cumsum([0] + [o[0].shape[0] for o in outs])
+    codes, X, lam, slack = (np.concatenate([o[i] for o in outs]) for i in range(4))
+    details = {int(off) + i: d for off, o in zip(offs, outs, strict=False) for i, d in o[4].items()}
+    return codes, X, lam, slack, details
+
+
+def _reference(qp: QpData, pts: F64) -> _Reference:
+    """Solve and polish every row of pts in this process."""
+    Q, R = _qp_rows(qp, pts)
+    t0 = time.perf_counter()
+    blocks = [(Q[lo:hi], R[lo:hi]) for lo, hi in _block_bounds(Q.shape[0])]
+    solved = _join(_solve_blocks(qp[0], qp[3], blocks))
+    return _polish_all(qp, Q, R, solved, time.perf_counter() - t0)
+
+
+def _concat(refs: list[_Reference]) -> _Reference:
+    """The references of consecutive point groups as one."""
+    offs = np.cumsum([0] + [r.status.shape[0] for r in refs])
+    details = {
+        int(o) + i: d for o, r in zip(offs, refs, strict=False) for i, d in r.details.items()
+    }
+    return _Reference(
+        np.concatenate([r.status for r in refs]),
+        np.concatenate([r.x for r in refs]),
+        np.concatenate([r.x_polished for r in refs]),
+        np.concatenate([r.polished for r in refs]),
+        details,
+        float(sum(r.solve_time_s for r in refs)),
+    )
+
+
 def _can_fork() -> bool:
     """Worker processes are started by fork (no re-import of ``__main__``, ~10 ms each);
     a daemonic process may not have children."""
@@ -224,21 +334,182 @@ def _can_fork() -> bool:
     return "fork" in methods and not multiprocessing.current_process().daemon
 
 
-def _solve_all(table: AxisTable, Q: F64, R: F64, workers: int) -> tuple[_Solved, int]:
-    """The default-tolerance solves of every point and the number of processes used."""
-    if workers <= 1 or not _can_fork():
-        return _solve_chunk(table.H, table.A, Q, R, False), 1
-    parts = [p for p in np.array_split(np.arange(Q.shape[0]), workers) if p.size]
-    ctx = multiprocessing.get_context("fork")
+def _pool(processes: int, *, background: bool = False) -> ProcessPoolExecutor | None:
+    """A pool of forked processes, or None if there are none to be had. ``background``:
+    the processes run at a lower priority (``BACKGROUND_NICE``), so that they take only
+    what the build leaves of the cores."""
+    if processes < 1 or not _can_fork():
+        return None
+    init = _lower_priority if background else None
     try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futs = [pool.submit(_solve_chunk, table.H, table.A, Q[p], R[p], False) for p in parts]
-            outs = [f.result() for f in futs]
+        return ProcessPoolExecutor(max_workers=processes, mp_context=_FORK, initializer=init)
+    except OSError:
+        return None
+
+
+BACKGROUND_NICE = 10  # niceness added to the background reference solvers
+
+
+def _lower_priority() -> None:
+    with contextlib.suppress(OSError, AttributeError):
+        os.nice(BACKGROUND_NICE)
+
+
+_FORK = (
+    multiprocessing.get_context("fork")
+    if "fork" in multiprocessing.get_all_start_methods()
+    else None
+)
+
+
+def _solve_split(
+    qp: QpData, blocks: list[tuple[F64, F64]], workers: int
+) -> tuple[list[_Solved], float, int]:
+    """The default-tolerance solves of every block on up to ``workers`` processes:
+    (solved blocks, wall time, processes used). Every block has its own solver, so the
+    results do not depend on how the blocks are spread over the processes."""
+    H, A = qp[0], qp[3]
+    t0 = time.perf_counter()
+    parts = [p for p in np.array_split(np.arange(len(blocks)), workers) if p.size]
+    pool = _pool(workers) if len(parts) > 1 else None
+    if pool is None:
+        return _solve_blocks(H, A, blocks), time.perf_counter() - t0, 1
+    try:
+        with pool:
+            futs = [pool.submit(_solve_blocks, H, A, [blocks[i] for i in p]) for p in parts]
+            outs = [solved for f in futs for solved in f.result()]
     except (OSError, BrokenProcessPool):  # no processes to be had: solve here
-        return _solve_chunk(table.H, table.A, Q, R, False), 1
-    codes, X, lam, slack = (np.concatenate([o[i] for o in outs]) for i in range(4))
-    details = {int(p[0]) + i: d for p, o in zip(parts, outs, strict=True) for i, d in o[4].items()}
-    return (codes, X, lam, slack, details), len(parts)
+        return _solve_blocks(H, A, blocks), time.perf_counter() - t0, 1
+    return outs, time.perf_counter() - t0, len(parts)
+
+
+def _references_now(qp: QpData, groups: list[F64], workers: int) -> tuple[_Reference, int]:
+    """The references of every point group, solved now on up to ``workers`` processes and
+    polished here group by group: the same arithmetic, hence the same results, as
+    ``ReferenceSolves`` and as any other number of workers."""
+    rows = [_qp_rows(qp, pts) for pts in groups]
+    blocks: list[tuple[F64, F64]] = []
+    owner: list[int] = []
+    for k, (Q, R) in enumerate(rows):
+        for lo, hi in _block_bounds(Q.shape[0]):
+            blocks.append((Q[lo:hi], R[lo:hi]))
+            owner.append(k)
+    solved, wall_s, used = _solve_split(qp, blocks, workers)
+    refs = []
+    for k, (Q, R) in enumerate(rows):
+        mine = _join([sol for sol, o in zip(solved, owner, strict=True) if o == k])
+        refs.append(_polish_all(qp, Q, R, mine, 0.0))
+    out = _concat(refs)
+    out.solve_time_s = wall_s
+    return out, used
+
+
+class ReferenceSolves:
+    """Fresh Clarabel solutions (and their KKT polish) at verification points, computed in
+    a background process while the caller builds the table: the solves do not depend on
+    the table, only on the QP. ``verify_table(..., references=this)`` then compares the
+    table against them. Usage (the groups must be the points ``verify_table`` draws)::
+
+        ... solve the mp-QP ...
+        refs = start_references(p, n_points=n_points, seed=seed, extra_points=centres,
+                                workers=2)
+        ... build the tree and the table ...
+        verify_table(table, n_points=n_points, seed=seed, extra_points=centres,
+                     references=refs)
+
+    ``workers`` counts the calling process: ``workers − 1`` background processes (the
+    caller is busy building meanwhile); with ``workers ≤ 1`` (or no fork) nothing runs in
+    the background and the points are solved here when the results are asked for."""
+
+    def __init__(self, qp: QpData, *, workers: int = 2) -> None:
+        self.qp: QpData = tuple(  # type: ignore[assignment]
+            np.array(a, dtype=np.float64, copy=True) for a in qp
+        )
+        self.groups: list[F64] = []
+        self._pending: list[Future[_Reference] | None] = []
+        self._done: list[_Reference | None] = []
+        self.processes = max(1, int(workers) - 1) if int(workers) > 1 else 0
+        self._pool = _pool(self.processes, background=True)
+        if self._pool is None:
+            self.processes = 0
+        else:  # not left running if the caller fails before asking for the results
+            weakref.finalize(self, self._pool.shutdown, wait=False, cancel_futures=True)
+
+    def submit(self, pts: F64) -> None:
+        """Start solving the rows of ``pts`` (the next point group)."""
+        pts = np.array(pts, dtype=np.float64, copy=True).reshape(-1, self.qp[1].shape[1])
+        self.groups.append(pts)
+        fut: Future[_Reference] | None = None
+        if self._pool is not None:
+            try:
+                fut = self._pool.submit(_reference, self.qp, pts)
+            except (RuntimeError, BrokenProcessPool):
+                fut = None
+        self._pending.append(fut)
+        self._done.append(None)
+
+    def results(self) -> _Reference:
+        """The references of every submitted group, in order (waits for the background,
+        then stops the background process: groups submitted later are solved here)."""
+        for k in range(len(self.groups)):
+            if self._done[k] is None:
+                self._done[k] = self._collect(k)
+        self.close()
+        refs = [r for r in self._done if r is not None]
+        return _concat(refs) if refs else _reference(self.qp, np.zeros((0, self.qp[1].shape[1])))
+
+    def _collect(self, k: int) -> _Reference:
+        """Group k from the background, or solved here if it was not (or the worker died)."""
+        fut, self._pending[k] = self._pending[k], None
+        if fut is not None:
+            try:
+                return fut.result()
+            except (OSError, BrokenProcessPool):
+                pass
+        return _reference(self.qp, self.groups[k])
+
+    def matches(self, qp: QpData, groups: list[F64]) -> bool:
+        """True if these references are of this QP and exactly these point groups."""
+        same_qp = all(np.array_equal(a, b) for a, b in zip(self.qp, qp, strict=True))
+        return (
+            same_qp
+            and len(groups) == len(self.groups)
+            and all(np.array_equal(a, b) for a, b in zip(self.groups, groups, strict=True))
+        )
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> ReferenceSolves:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def start_references(
+    p: Any, *, n_points: int, seed: int, extra_points: F64 | None = None, workers: int
+) -> ReferenceSolves:
+    """``ReferenceSolves`` of the mp-QP ``p`` (an ``MpQp``) at the points of
+    ``verify_table(n_points=n_points, seed=seed, extra_points=extra_points)``."""
+    refs = ReferenceSolves(qp_data(p), workers=workers)
+    refs.submit(random_points(p.theta_min, p.theta_max, n_points, seed))
+    if extra_points is not None and extra_points.size:
+        refs.submit(extra_points)
+    return refs
+
+
+def qp_data(obj: Any) -> QpData:
+    """(H, F, f, A, b, S) of an ``MpQp`` or an ``AxisTable``."""
+    return (obj.H, obj.F, obj.f, obj.A, obj.b, obj.S)
+
+
+def random_points(theta_min: F64, theta_max: F64, n_points: int, seed: int) -> F64:
+    """The seeded uniform verification points of ``verify_table``."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(theta_min, theta_max, (n_points, np.asarray(theta_min).shape[0]))
 
 
 # -- the check ---------------------------------------------------------------------------
@@ -253,67 +524,54 @@ def verify_table(
     input_scale: F64 | None = None,
     raise_on_failure: bool = True,
     workers: int = 1,
+    references: ReferenceSolves | None = None,
 ) -> VerifyReport:
     """Check ``table.evaluate`` against Clarabel; raise ``BuildError`` naming a failing θ.
 
-    ``workers``: processes (started by fork) for the default-tolerance Clarabel solves.
-    The pool costs ~20 ms; two workers halve the solve time only when a second core is
-    idle (on the shared 2-core build machine they gained nothing), hence the default 1."""
+    ``workers``: processes (started by fork) for the default-tolerance Clarabel solves
+    (the results do not depend on it: ``SOLVE_BLOCK``). The pool costs ~20 ms; two
+    workers halve the solve time only when a second core is idle, hence the default 1;
+    ``ReferenceSolves`` uses the second core while the table is being built instead.
+    ``references``: the same solves started earlier in the background (``ReferenceSolves``,
+    of this table's QP and of exactly the points drawn here, else ``ValueError``);
+    ``workers`` is then unused."""
     t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    n, n_u = table.n_theta, table.n_u
-    pts = rng.uniform(table.theta_min, table.theta_max, (n_points, n))
+    groups = [random_points(table.theta_min, table.theta_max, n_points, seed)]
     if extra_points is not None and extra_points.size:
-        pts = np.vstack([pts, extra_points])
-    n_pts = pts.shape[0]
-    scale_u = np.ones(n_u) if input_scale is None else np.asarray(input_scale)
-    Q = pts @ table.F.T + table.f
-    R = table.b + pts @ table.S.T
-    rep = VerifyReport(points=n_pts)
-    want = max(1, int(workers))
+        groups.append(np.asarray(extra_points, dtype=np.float64).reshape(-1, table.n_theta))
+    pts = np.vstack(groups)
+    rep = VerifyReport(points=pts.shape[0])
 
-    # 1. default-tolerance Clarabel solves (one solver object per process)
-    t1 = time.perf_counter()
-    (codes, X, LAM, SL, details), rep.workers = _solve_all(table, Q, R, want)
-    rep.solve_time_s = time.perf_counter() - t1
-
-    # 2. KKT polish: the first guess (λ > s) of every optimal point in one batch, the
-    #    scalar polish and the tight solver where the batch does not certify it
-    status = codes.copy()
-    Xs = X.copy()  # the solution compared against (Clarabel's raw, tight where re-solved)
-    Xpol = np.full((n_pts, table.n_z), np.nan)
-    polished = np.zeros(n_pts, dtype=bool)
-    opt = np.flatnonzero(codes == _OPTIMAL)
-    if opt.size:
-        ok, x_ok = kkt_certify_batch(table.H, Q[opt], table.A, R[opt], LAM[opt] > SL[opt])
-        Xpol[opt[ok]] = x_ok[ok]
-        polished[opt[ok]] = True
-    rest = np.flatnonzero(~polished & (codes != _INFEASIBLE))
-    tight_solver: QpSolver | None = None
-    for i in rest:
-        q, rhs = Q[i], R[i]
-        pol: QpResult | None = None
-        if codes[i] == _OPTIMAL:
-            raw = QpResult("optimal", X[i], LAM[i], SL[i])
-            pol = polish(table.H, q, table.A, rhs, raw)
-        if pol is None:
-            if tight_solver is None:
-                tight_solver = QpSolver(table.H, table.A, tight=True)
-            tight = tight_solver.solve(q, rhs)
-            if tight.status != "failed":
-                status[i] = _CODE[tight.status]
-                Xs[i] = tight.x if tight.x.shape == Xs[i].shape else np.nan
-                if tight.status == "optimal":
-                    pol = polish(table.H, q, table.A, rhs, tight)
-        if pol is not None:
-            Xpol[i], polished[i] = pol.x, True
+    # 1.–2. fresh Clarabel solves at every point, KKT-polished
+    if references is None:
+        ref, rep.workers = _references_now(qp_data(table), groups, max(1, int(workers)))
+    else:
+        if not references.matches(qp_data(table), groups):
+            raise ValueError("the references are not of this table's QP and points")
+        ref, rep.workers = references.results(), max(1, references.processes)
+    rep.solve_time_s = ref.solve_time_s
 
     # 3. the explicit law at every point
     u_tab, defined = evaluate_all(table, pts)
 
     # 4. outcomes (failures in point order, as a scalar loop would list them)
-    is_opt = status == _OPTIMAL
-    is_inf = status == _INFEASIBLE
+    issues = _feasibility_issues(table, pts, ref, defined, rep)
+    issues += _law_issues(table, pts, ref, u_tab, defined, input_scale, rep)
+    issues.sort(key=lambda item: item[0])
+    rep.failures = [msg for _, msg in issues]
+    rep.time_s = time.perf_counter() - t0
+    if rep.failures and raise_on_failure:
+        more = f" (and {len(rep.failures) - 1} more)" if len(rep.failures) > 1 else ""
+        raise BuildError(f"axis '{table.name}': verification failed at {rep.failures[0]}{more}")
+    return rep
+
+
+def _feasibility_issues(
+    table: AxisTable, pts: F64, ref: _Reference, defined: BOOL, rep: VerifyReport
+) -> list[tuple[int, str]]:
+    """Disagreements on feasibility outside the boundary band, and failed solves."""
+    is_opt = ref.status == _OPTIMAL
+    is_inf = ref.status == _INFEASIBLE
     rep.feasible = int(is_opt.sum())
     rep.infeasible = int(is_inf.sum())
     issues: list[tuple[int, str]] = []
@@ -342,44 +600,57 @@ def verify_table(
                 )
             )
     for i in np.flatnonzero(~is_opt & ~is_inf):
-        detail = details.get(int(i), "failed")
+        detail = ref.details.get(int(i), "failed")
         issues.append((int(i), f"theta={pts[i].tolist()}: Clarabel failed ({detail})"))
-    cmp_idx = np.flatnonzero(is_opt & defined)
+    return issues
+
+
+def _law_issues(
+    table: AxisTable,
+    pts: F64,
+    ref: _Reference,
+    u_tab: F64,
+    defined: BOOL,
+    input_scale: F64 | None,
+    rep: VerifyReport,
+) -> list[tuple[int, str]]:
+    """Points where the table's first move differs from Clarabel's by more than REL_TOL."""
+    n_u = table.n_u
+    scale_u = np.ones(n_u) if input_scale is None else np.asarray(input_scale)
+    Xpol, polished = ref.x_polished.copy(), ref.polished.copy()
+    cmp_idx = np.flatnonzero((ref.status == _OPTIMAL) & defined)
     for i in cmp_idx[~polished[cmp_idx]]:
         # Clarabel's point is too inexact to guess the active set: certify the table's
         # active set at θ with the KKT conditions instead (an independent proof of
         # optimality from the QP data; the stored law is still compared against it)
         region, _ = table.locate(pts[i])
         act = np.array(table.region_active_set(region), dtype=np.int64)
-        cert = kkt_certify(table.H, Q[i], table.A, R[i], act)
+        q, rhs = table.F @ pts[i] + table.f, table.b + table.S @ pts[i]
+        cert = kkt_certify(table.H, q, table.A, rhs, act)
         if cert is not None:
             rep.certified_by_table_active_set += 1
             Xpol[i], polished[i] = cert.x, True
-    if cmp_idx.size:
-        ut = u_tab[cmp_idx]
-        u_raw = Xs[cmp_idx, :n_u]
-        scale = np.maximum(np.maximum(1.0, np.abs(u_raw)), scale_u[None, :])
-        raw_err = np.max(np.abs(ut - u_raw) / scale, axis=1)
-        pol_ok = polished[cmp_idx]
-        u_ref = np.where(pol_ok[:, None], Xpol[cmp_idx, :n_u], u_raw)
-        err = np.max(np.abs(ut - u_ref) / scale, axis=1)
-        rep.polished = int(pol_ok.sum())
-        rep.unpolished = int(cmp_idx.size - rep.polished)
-        rep.max_raw_error = max(0.0, float(np.max(raw_err)))
-        rep.max_error = max(0.0, float(np.max(err)))
-        for k in np.flatnonzero(~(err <= REL_TOL)):
-            j = int(cmp_idx[k])
-            issues.append(
-                (
-                    j,
-                    f"theta={pts[j].tolist()}: table u={ut[k].tolist()} vs "
-                    f"Clarabel u={u_raw[k].tolist()} (error {err[k]:.3g})",
-                )
+    issues: list[tuple[int, str]] = []
+    if not cmp_idx.size:
+        return issues
+    ut = u_tab[cmp_idx]
+    u_raw = ref.x[cmp_idx, :n_u]
+    scale = np.maximum(np.maximum(1.0, np.abs(u_raw)), scale_u[None, :])
+    raw_err = np.max(np.abs(ut - u_raw) / scale, axis=1)
+    pol_ok = polished[cmp_idx]
+    u_ref = np.where(pol_ok[:, None], Xpol[cmp_idx, :n_u], u_raw)
+    err = np.max(np.abs(ut - u_ref) / scale, axis=1)
+    rep.polished = int(pol_ok.sum())
+    rep.unpolished = int(cmp_idx.size - rep.polished)
+    rep.max_raw_error = max(0.0, float(np.max(raw_err)))
+    rep.max_error = max(0.0, float(np.max(err)))
+    for k in np.flatnonzero(~(err <= REL_TOL)):
+        j = int(cmp_idx[k])
+        issues.append(
+            (
+                j,
+                f"theta={pts[j].tolist()}: table u={ut[k].tolist()} vs "
+                f"Clarabel u={u_raw[k].tolist()} (error {err[k]:.3g})",
             )
-    issues.sort(key=lambda item: item[0])
-    rep.failures = [msg for _, msg in issues]
-    rep.time_s = time.perf_counter() - t0
-    if rep.failures and raise_on_failure:
-        more = f" (and {len(rep.failures) - 1} more)" if len(rep.failures) > 1 else ""
-        raise BuildError(f"axis '{table.name}': verification failed at {rep.failures[0]}{more}")
-    return rep
+        )
+    return issues

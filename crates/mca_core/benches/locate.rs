@@ -239,6 +239,28 @@ fn report_axis(ax: &AxisTable, points: &[f64], synthetic: bool) {
     }));
     print_stats("tree locate+law, ns/call", &tree_each);
     print_stats(&format!("tree locate+law, batch {BATCH} mean"), &tree_batch);
+    // The same points split by feasibility: uniform over the feasible set (where the mp-QP
+    // has a solution and point location finds its region), and the rest (the fallback).
+    for (what, feasible) in [("feasible", true), ("infeasible", false)] {
+        let subset: Vec<f64> = (0..count)
+            .filter(|&i| ax.locate(theta(i)).inside == feasible)
+            .flat_map(|i| theta(i).to_vec())
+            .collect();
+        let k = subset.len() / n;
+        if k == 0 {
+            continue;
+        }
+        let at = |i: usize| &subset[(i % k) * n..(i % k + 1) * n];
+        let tests = (0..k)
+            .map(|i| f64::from(ax.locate(at(i)).tests))
+            .sum::<f64>()
+            / k as f64;
+        let each = stats(time_each(10 * k, |i| {
+            black_box(ax.evaluate_into(black_box(at(i)), &mut u));
+        }));
+        println!("  {what} θ only ({k} points): hyperplane tests per query mean {tests:.2}");
+        print_stats(&format!("{what}: tree locate+law, ns/call"), &each);
+    }
     let walk = random_walk(ax, count, 0x3A1C);
     let step = |i: usize| &walk[(i % count) * n..(i % count + 1) * n];
     let walk_tests = (0..count)

@@ -45,7 +45,7 @@ fn synth_axis(name: &str, lo: &[f64], hi: &[f64], law: &[f64]) -> AxisTable {
     laws.extend(law.iter().map(|x| 1.5 * x));
     let mut split = vec![0.0; w];
     split[n - 1] = 1.0;
-    AxisTable {
+    let mut axis = AxisTable {
         name: name.into(),
         model: if two { "2dof" } else { "1dof" }.into(),
         tracked: if name == "yaw" {
@@ -92,7 +92,13 @@ fn synth_axis(name: &str, lo: &[f64], hi: &[f64], law: &[f64]) -> AxisTable {
         tree_children: vec![-1, -2],
         leaf_offsets: vec![0, 1, 2],
         leaf_regions: vec![0, 1],
-    }
+        box_facets_from: Vec::new(),
+        leaf_facet_skip: Vec::new(),
+        leaf_entries: Vec::new(),
+    };
+    axis.box_facets_from = axis.trailing_box_facets();
+    axis.leaf_entries = axis.candidates();
+    axis
 }
 
 fn synth_table() -> Table {

@@ -10,6 +10,11 @@
 //! 4. otherwise the candidate with the smallest worst violation `max_j (a_j·θ − c_j)` (the
 //!    first such in stored order) is used (`inside = false`).
 //!
+//! The answer is exactly that of steps 3–4 as written; the work is less (docs/table-format.md,
+//! "Work saved"): two passes (containment with an early exit per candidate, then the
+//! fallback resuming where pass 1 stopped), and for θ inside the box no test of the trailing
+//! box facets nor of the facets the leaf's `leaf_facet_skip` mask says its cell implies.
+//!
 //! Every dot product is the plain left-to-right sum `((a0·θ0 + a1·θ1) + a2·θ2) + …` with one
 //! rounding per operation (Rust never fuses into FMA unless asked), so results are
 //! deterministic across machines. All functions here run on the hot path of the 1 kHz tick:
@@ -114,7 +119,7 @@ impl AxisTable {
         if !theta.iter().all(|x| x.is_finite()) {
             return NON_FINITE;
         }
-        with_theta!(theta, |t| self.locate_with(t))
+        with_theta!(theta, |t| self.locate_with(t, self.in_box(theta)))
     }
 
     /// Locate θ and write the first move `u = F_i θ + g_i` of its region into `u_out`
@@ -138,7 +143,8 @@ impl AxisTable {
             let first = candidates[0] as usize;
             self.law_with(t, first, u_out);
             let mut tests = descent_tests;
-            let (region, inside) = self.scan(t, candidates.iter().copied(), &mut tests);
+            let (region, inside) =
+                self.scan(t, self.in_box(theta), self.leaf_entries(leaf), &mut tests);
             if region as usize != first {
                 self.law_with(t, region as usize, u_out);
             }
@@ -163,7 +169,7 @@ impl AxisTable {
         }
         with_theta!(theta, |t| {
             let mut tests = 0;
-            let (region, inside) = self.scan(t, 0..self.n_regions() as u32, &mut tests);
+            let (region, inside) = self.scan(t, self.in_box(theta), self.all_regions(), &mut tests);
             Location {
                 region,
                 inside,
@@ -185,15 +191,24 @@ impl AxisTable {
     }
 
     #[inline(always)]
-    fn locate_with<T: Theta>(&self, t: &T) -> Location {
+    fn locate_with<T: Theta>(&self, t: &T, in_box: bool) -> Location {
         let (leaf, mut tests) = self.descend(t);
-        let candidates = self.leaf_candidates(leaf).iter().copied();
-        let (region, inside) = self.scan(t, candidates, &mut tests);
+        let (region, inside) = self.scan(t, in_box, self.leaf_entries(leaf), &mut tests);
         Location {
             region,
             inside,
             tests,
         }
+    }
+
+    /// Whether θ lies inside the parameter box (then the trailing box facets of every
+    /// region hold and are not tested).
+    #[inline(always)]
+    fn in_box(&self, theta: &[f64]) -> bool {
+        theta
+            .iter()
+            .zip(self.theta_min.iter().zip(&self.theta_max))
+            .all(|(t, (lo, hi))| lo <= t && t <= hi)
     }
 
     /// Step 2: descend the tree from node 0 to a leaf; (leaf, hyperplane tests done).
@@ -225,6 +240,31 @@ impl AxisTable {
         }
     }
 
+    /// The candidates of `leaf` with their facet ranges and masks, in stored order.
+    #[inline(always)]
+    fn leaf_entries(&self, leaf: usize) -> impl Iterator<Item = Candidate> + Clone + '_ {
+        let lo = self.leaf_offsets[leaf] as usize;
+        let hi = self.leaf_offsets[leaf + 1] as usize;
+        self.leaf_entries[lo..hi].iter().copied()
+    }
+
+    /// Every region as a candidate, in index order, without masks (the sequential scan).
+    fn all_regions(&self) -> impl Iterator<Item = Candidate> + Clone + '_ {
+        (0..self.n_regions() as u32).map(|r| self.candidate(r, 0))
+    }
+
+    /// Region `r` as a candidate with mask `skip`.
+    pub(crate) fn candidate(&self, r: u32, skip: u64) -> Candidate {
+        let i = r as usize;
+        Candidate {
+            region: r,
+            facets_from: self.region_facet_offsets[i],
+            box_facets_from: self.box_facets_from[i],
+            facets_to: self.region_facet_offsets[i + 1],
+            skip,
+        }
+    }
+
     /// Candidate regions of a leaf, in stored order (never empty: checked at load).
     #[inline(always)]
     fn leaf_candidates(&self, leaf: usize) -> &[u32] {
@@ -234,54 +274,126 @@ impl AxisTable {
     }
 
     /// The first region of `regions` containing θ, else the first with the least worst
-    /// violation. One pass, each facet at most once: a candidate is abandoned as soon as its
-    /// running worst violation reaches the best fallback found so far (it can then neither
-    /// contain θ nor become the fallback, which needs a strictly smaller value), which gives
-    /// exactly the result of evaluating every facet. `regions` is never empty (checked at load).
+    /// violation: the result of evaluating every facet of every candidate, found with each
+    /// facet evaluated at most once, in two passes.
+    ///
+    /// 1. Containment: each candidate is tested until its first facet with `a·θ − c >
+    ///    INSIDE_TOL`; the first candidate with none contains θ. Its position (facet index
+    ///    and running worst violation) is kept for the first [`RESUME_SLOTS`] candidates.
+    /// 2. Only if no candidate contains θ (θ outside the feasible set): the fallback. Each
+    ///    kept candidate resumes where pass 1 stopped; a candidate is abandoned as soon as
+    ///    its running worst violation reaches the best fallback found so far (it can then
+    ///    not become the fallback, which needs a strictly smaller value).
+    ///
+    /// Candidates past the first `RESUME_SLOTS` (leaves that large are rare) are evaluated
+    /// in full during pass 1 instead, with the same abandonment among themselves. `regions`
+    /// is never empty (checked at load). Allocation-free: the kept positions live on the
+    /// stack.
     #[inline(always)]
-    fn scan<T: Theta>(
-        &self,
-        t: &T,
-        regions: impl Iterator<Item = u32>,
-        tests: &mut u32,
-    ) -> (u32, bool) {
-        let n = self.n_theta;
-        let w = n + 1;
-        let mut best = u32::MAX;
-        let mut best_violation = f64::INFINITY;
+    fn scan<T: Theta, I>(&self, t: &T, in_box: bool, regions: I, tests: &mut u32) -> (u32, bool)
+    where
+        I: Iterator<Item = Candidate> + Clone,
+    {
+        let mut resume = [(0u32, f64::NEG_INFINITY); RESUME_SLOTS];
+        // best fallback among the candidates evaluated in full in pass 1 (index ≥ slots)
+        let mut late_best = (u32::MAX, f64::INFINITY);
         let mut first = u32::MAX;
-        for r in regions {
-            if first == u32::MAX {
+        for (i, c) in regions.clone().enumerate() {
+            let r = c.region;
+            if i == 0 {
                 first = r;
             }
-            let lo = self.region_facet_offsets[r as usize] as usize;
-            let hi = self.region_facet_offsets[r as usize + 1] as usize;
-            let mut worst = f64::NEG_INFINITY; // a region without facets contains everything
-            let mut abandoned = false;
-            for row in self.facets[lo * w..hi * w].chunks_exact(w) {
-                *tests += 1;
-                let violation = t.dot(row) - row[n];
-                if violation > worst {
-                    worst = violation;
-                    if worst >= best_violation {
-                        abandoned = true;
+            let facets = self.facet_rows(&c, in_box);
+            if i < RESUME_SLOTS {
+                let mut worst = f64::NEG_INFINITY; // a region without facets contains everything
+                let mut next = facets.len();
+                for (j, row) in facets.tested() {
+                    *tests += 1;
+                    let violation = t.dot(row) - row[self.n_theta];
+                    worst = worst.max(violation);
+                    if violation > INSIDE_TOL {
+                        next = j + 1;
                         break;
                     }
                 }
-            }
-            if abandoned {
-                continue;
-            }
-            if worst <= INSIDE_TOL {
-                return (r, true);
-            }
-            if worst < best_violation {
-                best = r;
-                best_violation = worst;
+                if worst <= INSIDE_TOL {
+                    return (r, true);
+                }
+                resume[i] = (next as u32, worst);
+            } else if let Some(worst) =
+                self.worst_violation(t, facets, 0, f64::NEG_INFINITY, late_best.1, tests)
+            {
+                if worst <= INSIDE_TOL {
+                    return (r, true);
+                }
+                if worst < late_best.1 {
+                    late_best = (r, worst);
+                }
             }
         }
+        let mut best = (u32::MAX, f64::INFINITY);
+        for (c, &(next, worst)) in regions.zip(&resume) {
+            if worst >= best.1 {
+                continue;
+            }
+            let r = c.region;
+            let facets = self.facet_rows(&c, in_box);
+            if let Some(worst) =
+                self.worst_violation(t, facets, next as usize, worst, best.1, tests)
+            {
+                if worst < best.1 {
+                    best = (r, worst);
+                }
+            }
+        }
+        if late_best.1 < best.1 {
+            best = late_best;
+        }
         // Only when every violation overflowed to +inf: keep the answer a valid region.
-        (if best == u32::MAX { first } else { best }, false)
+        (if best.0 == u32::MAX { first } else { best.0 }, false)
+    }
+
+    /// The worst violation over `facets[from..]`, starting from `worst`; `None` as soon as
+    /// it reaches `abandon_at` (the candidate cannot beat the best fallback so far).
+    #[inline(always)]
+    fn worst_violation<T: Theta>(
+        &self,
+        t: &T,
+        facets: Facets<'_>,
+        from: usize,
+        mut worst: f64,
+        abandon_at: f64,
+        tests: &mut u32,
+    ) -> Option<f64> {
+        for (_, row) in facets.starting_at(from).tested() {
+            *tests += 1;
+            let violation = t.dot(row) - row[self.n_theta];
+            if violation > worst {
+                worst = violation;
+                if worst >= abandon_at {
+                    return None;
+                }
+            }
+        }
+        Some(worst)
+    }
+
+    /// The facets of a candidate to test: for θ in the box, without its trailing box facets
+    /// and without those its mask names (implied by the leaf's cell, docs/table-format.md).
+    #[inline(always)]
+    fn facet_rows(&self, c: &Candidate, in_box: bool) -> Facets<'_> {
+        let w = self.n_theta + 1;
+        let lo = c.facets_from as usize;
+        let hi = if in_box {
+            c.box_facets_from
+        } else {
+            c.facets_to
+        } as usize;
+        Facets {
+            rows: &self.facets[lo * w..hi * w],
+            width: w,
+            skip: if in_box { c.skip } else { 0 },
+        }
     }
 
     #[inline(always)]
@@ -292,6 +404,58 @@ impl AxisTable {
         for (u, row) in u_out.iter_mut().zip(law.chunks_exact(w)) {
             *u = t.dot(row) + row[n];
         }
+    }
+}
+
+/// Candidates per leaf whose pass-1 position is kept for the fallback pass of `scan`
+/// (16 bytes each on the stack).
+const RESUME_SLOTS: usize = 64;
+
+/// A leaf candidate with what its scan needs in one place (derived at load from
+/// `leaf_regions`, `region_facet_offsets`, the trailing box facets and `leaf_facet_skip`):
+/// one load per candidate instead of four.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Candidate {
+    region: u32,
+    facets_from: u32,
+    box_facets_from: u32,
+    facets_to: u32,
+    skip: u64,
+}
+
+/// The facet rows of one region, `[a_0 … a_{n-1}, c]` each, with the mask of those not to
+/// test (bit j: row j).
+#[derive(Clone, Copy)]
+struct Facets<'a> {
+    rows: &'a [f64],
+    width: usize,
+    skip: u64,
+}
+
+impl<'a> Facets<'a> {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        self.rows.len() / self.width
+    }
+
+    /// The rows from `j` on (row `j` becomes row 0).
+    #[inline(always)]
+    fn starting_at(self, j: usize) -> Self {
+        Facets {
+            rows: &self.rows[j * self.width..],
+            width: self.width,
+            skip: self.skip.checked_shr(j as u32).unwrap_or(0),
+        }
+    }
+
+    /// `(j, row j)` for every row to test.
+    #[inline(always)]
+    fn tested(self) -> impl Iterator<Item = (usize, &'a [f64])> {
+        let skip = self.skip;
+        self.rows
+            .chunks_exact(self.width)
+            .enumerate()
+            .filter(move |&(j, _)| j >= 64 || (skip >> j) & 1 == 0)
     }
 }
 

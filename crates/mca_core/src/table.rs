@@ -98,6 +98,15 @@ pub struct AxisTable {
     pub(crate) tree_children: Vec<i32>,
     pub(crate) leaf_offsets: Vec<u32>,
     pub(crate) leaf_regions: Vec<u32>,
+    /// Per region, where its trailing run of box facets starts (absolute facet index, between
+    /// its two `region_facet_offsets`): facets a θ inside the box satisfies exactly, so
+    /// `locate` need not test them for such θ. Derived at load, not stored in the file.
+    pub(crate) box_facets_from: Vec<u32>,
+    /// Per `leaf_regions` entry (or empty): bit j set = facet j of that candidate holds on
+    /// the whole cell of the leaf, so it need not be tested for θ in the box (format 1.1).
+    pub(crate) leaf_facet_skip: Vec<u64>,
+    /// Per `leaf_regions` entry, the candidate as the scan reads it (derived at load).
+    pub(crate) leaf_entries: Vec<crate::locate::Candidate>,
 }
 
 /// The axis's parametric QP `min ½zᵀHz + (Fθ+f)ᵀz  s.t.  Az ≤ b + Sθ` (row-major slices).
@@ -316,6 +325,9 @@ impl AxisTable {
             tree_children: reader.i32s("tree_children", &[Some(nn), Some(2)])?,
             leaf_offsets: reader.u32s("leaf_offsets", &[Some(nl + 1)])?,
             leaf_regions: reader.u32s("leaf_regions", &[None])?,
+            box_facets_from: Vec::new(),
+            leaf_facet_skip: reader.optional_u64s("leaf_facet_skip")?,
+            leaf_entries: Vec::new(),
             name: meta.name.clone(),
             model: meta.model.clone(),
             tracked: meta.tracked.clone(),
@@ -344,6 +356,8 @@ impl AxisTable {
         }
         axis.tree_depth = depth;
         axis.max_tests = max_tests;
+        axis.box_facets_from = axis.trailing_box_facets();
+        axis.leaf_entries = axis.candidates();
         Ok(axis)
     }
 
@@ -402,7 +416,43 @@ impl AxisTable {
         )?;
         self.check_index("active", &self.active, self.n_constraints)?;
         self.check_index("leaf_regions", &self.leaf_regions, self.n_regions())?;
+        self.check_skip()?;
         self.check_tree()
+    }
+
+    /// `leaf_facet_skip` is empty or one mask per `leaf_regions` entry, each naming only
+    /// facets its region has.
+    fn check_skip(&self) -> Result<(), CoreError> {
+        let name = "leaf_facet_skip";
+        if self.leaf_facet_skip.is_empty() {
+            return Ok(());
+        }
+        if self.leaf_facet_skip.len() != self.leaf_regions.len() {
+            return Err(self.bad(
+                name,
+                format!(
+                    "{} masks, expected 0 or one per leaf_regions entry ({})",
+                    self.leaf_facet_skip.len(),
+                    self.leaf_regions.len()
+                ),
+            ));
+        }
+        for (k, (&mask, &r)) in self
+            .leaf_facet_skip
+            .iter()
+            .zip(&self.leaf_regions)
+            .enumerate()
+        {
+            let r = r as usize;
+            let count = self.region_facet_offsets[r + 1] - self.region_facet_offsets[r];
+            if count < 64 && mask >> count != 0 {
+                return Err(self.bad(
+                    name,
+                    format!("mask {k} = {mask:#x} names a facet region {r} does not have ({count} facets)"),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn check_offsets(
@@ -529,6 +579,50 @@ impl AxisTable {
             ));
         }
         Ok(())
+    }
+
+    /// Per region, the start of its trailing run of facets that every θ inside the box
+    /// satisfies *as computed*: rows with one nonzero coefficient `a_i` (so the left-to-right
+    /// dot product is exactly `a_i·θ_i`, monotone in θ_i) whose value at the far end of the
+    /// box, `a_i·θ_max,i − c` (or at θ_min,i for `a_i < 0`), is at most `INSIDE_TOL`. The
+    /// builder lists such facets last. Requires checked offsets.
+    pub(crate) fn trailing_box_facets(&self) -> Vec<u32> {
+        let n = self.n_theta;
+        let w = n + 1;
+        let implied = |row: &[f64]| -> bool {
+            let mut nonzero = row[..n].iter().enumerate().filter(|(_, a)| **a != 0.0);
+            match (nonzero.next(), nonzero.next()) {
+                (Some((i, &a)), None) => {
+                    let far = if a > 0.0 {
+                        self.theta_max[i]
+                    } else {
+                        self.theta_min[i]
+                    };
+                    a * far - row[n] <= crate::locate::INSIDE_TOL
+                }
+                _ => false,
+            }
+        };
+        (0..self.n_regions())
+            .map(|r| {
+                let lo = self.region_facet_offsets[r] as usize;
+                let mut from = self.region_facet_offsets[r + 1] as usize;
+                while from > lo && implied(&self.facets[(from - 1) * w..from * w]) {
+                    from -= 1;
+                }
+                from as u32
+            })
+            .collect()
+    }
+
+    /// The scan's view of every `leaf_regions` entry. Requires checked arrays and
+    /// `box_facets_from`.
+    pub(crate) fn candidates(&self) -> Vec<crate::locate::Candidate> {
+        self.leaf_regions
+            .iter()
+            .enumerate()
+            .map(|(k, &r)| self.candidate(r, self.leaf_facet_skip.get(k).copied().unwrap_or(0)))
+            .collect()
     }
 
     /// (tree depth, max tests) exactly as `mca_server.table_check.tree_stats`: the deepest

@@ -14,7 +14,7 @@ fn golden(name: &str) -> PathBuf {
 #[test]
 fn toy_table_loads_with_the_documented_structure() {
     let table = Table::load(&golden("toy.mcat")).expect("toy.mcat loads");
-    assert_eq!(table.format_minor, 0);
+    assert_eq!(table.format_minor, 1);
     assert!(table.producer.starts_with("mca "), "{}", table.producer);
     assert_eq!(table.config_hash_hex().len(), 64);
     assert!(table.config.is_object());

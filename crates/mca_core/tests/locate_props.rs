@@ -317,3 +317,152 @@ fn gaps_exercise_the_fallback_and_it_matches_the_reference() {
         "only {fallbacks} fallbacks in 2000 queries"
     );
 }
+
+/// The sequential scan over more regions than the scan keeps pass-1 positions for (64), with
+/// gaps: the candidates past the kept ones take the other path of the fallback; the answer is
+/// still exactly the reference's (first containing region, else the least worst violation,
+/// the first such on ties) and within one evaluation of every facet.
+#[test]
+fn sequential_scan_over_thousands_of_regions_matches_the_reference() {
+    let x = synthetic(Synth {
+        n_theta: 5,
+        n_u: 2,
+        depth: 11,
+        p_coarse: 0.0,
+        gap: 0.3,
+        seed: 5,
+    });
+    let table = load(&x);
+    let ax = &table.axes[0];
+    assert!(ax.n_regions() > 2000, "{} regions", ax.n_regions());
+    let all_facets: u32 = (0..ax.n_regions())
+        .map(|r| (ax.region_facets(r).len() / (ax.n_theta + 1)) as u32)
+        .sum();
+    let mut rng = Rng(17);
+    let (mut fallbacks, mut late_hits) = (0, 0);
+    for _ in 0..3000 {
+        let t = sample_theta(ax, &mut rng);
+        let seq = ax.locate_sequential(&t);
+        let mut best = (u32::MAX, f64::INFINITY);
+        let mut expected = None;
+        for r in 0..ax.n_regions() {
+            let v = worst_violation(&x, r, &t);
+            if v <= INSIDE_TOL {
+                expected = Some((r as u32, true));
+                break;
+            }
+            if v < best.1 {
+                best = (r as u32, v);
+            }
+        }
+        let expected = expected.unwrap_or((best.0, false));
+        assert_eq!((seq.region, seq.inside), expected, "theta {t:?}");
+        assert!(
+            seq.tests <= all_facets,
+            "{} tests > {all_facets} facets",
+            seq.tests
+        );
+        fallbacks += usize::from(!seq.inside);
+        late_hits += usize::from(seq.region >= 64);
+    }
+    assert!(fallbacks > 100, "only {fallbacks} fallbacks");
+    assert!(
+        late_hits > 100,
+        "only {late_hits} answers past the kept slots"
+    );
+}
+
+/// Masks valid by construction for the synthetic partitions: per leaf, the box of its cell
+/// from the axis-aligned rows of its path (an outer bound of the cell), and per candidate
+/// the axis-aligned facets `a_i·θ_i ≤ c` that hold at the far side of that box.
+fn axis_aligned_masks(x: &AxisArrays) -> Vec<u64> {
+    let n = x.n_theta();
+    let w = n + 1;
+    let mut boxes = vec![(x.theta_min.clone(), x.theta_max.clone()); x.n_leaves()];
+    let mut stack = vec![(0usize, x.theta_min.clone(), x.theta_max.clone())];
+    while let Some((k, lo, hi)) = stack.pop().filter(|_| x.n_nodes() > 0) {
+        let row = &x.tree_hyperplanes[k * w..(k + 1) * w];
+        let axis = (0..n).filter(|&i| row[i] != 0.0).collect::<Vec<_>>();
+        for side in 0..2 {
+            let (mut l, mut h) = (lo.clone(), hi.clone());
+            if let [i] = axis[..] {
+                let bound = row[n] / row[i];
+                // left: a_i θ_i ≤ c; right: a_i θ_i > c (either direction of a_i)
+                if (side == 0) == (row[i] > 0.0) {
+                    h[i] = h[i].min(bound);
+                } else {
+                    l[i] = l[i].max(bound);
+                }
+            }
+            let child = x.tree_children[2 * k + side];
+            if child < 0 {
+                boxes[(-(child as i64) - 1) as usize] = (l, h);
+            } else {
+                stack.push((child as usize, l, h));
+            }
+        }
+    }
+    let mut masks = Vec::with_capacity(x.leaf_regions.len());
+    for (leaf, (lo, hi)) in boxes.iter().enumerate() {
+        let cands =
+            &x.leaf_regions[x.leaf_offsets[leaf] as usize..x.leaf_offsets[leaf + 1] as usize];
+        for &r in cands {
+            let mut mask = 0u64;
+            for (j, row) in x.facets_of(r as usize).iter().enumerate().take(64) {
+                let nonzero: Vec<usize> = (0..n).filter(|&i| row[i] != 0.0).collect();
+                if let [i] = nonzero[..] {
+                    let far = if row[i] > 0.0 { hi[i] } else { lo[i] };
+                    if row[i] * far - row[n] <= 1e-12 {
+                        mask |= 1 << j;
+                    }
+                }
+            }
+            masks.push(mask);
+        }
+    }
+    masks
+}
+
+/// Tables with `leaf_facet_skip` masks: exactly the reference's answers (which test every
+/// facet) for θ inside and outside the box, the same law, fewer hyperplane tests.
+#[test]
+fn facet_masks_change_no_answer_and_save_tests() {
+    for seed in [3, 4, 5] {
+        let mut x = synthetic(Synth {
+            n_theta: 3,
+            n_u: 1,
+            depth: 6,
+            p_coarse: 0.2,
+            gap: 0.2,
+            seed,
+        });
+        let bare = load(&x);
+        x.leaf_facet_skip = axis_aligned_masks(&x);
+        assert!(
+            x.leaf_facet_skip.iter().any(|&m| m != 0),
+            "no mask to exercise"
+        );
+        let masked = load(&x);
+        let (a, b) = (&masked.axes[0], &bare.axes[0]);
+        let mut rng = Rng(seed + 100);
+        let (mut saved, mut fallbacks) = (0u64, 0);
+        let (mut u, mut u0) = (vec![0.0; a.n_u], vec![0.0; a.n_u]);
+        for _ in 0..3000 {
+            let t = sample_theta(a, &mut rng);
+            let loc = a.evaluate_into(&t, &mut u);
+            let loc0 = b.evaluate_into(&t, &mut u0);
+            assert_eq!(
+                (loc.region, loc.inside),
+                reference_locate(&x, &t),
+                "theta {t:?}"
+            );
+            assert_eq!((loc.region, loc.inside), (loc0.region, loc0.inside));
+            assert_eq!(u, u0);
+            assert!(loc.tests <= loc0.tests);
+            saved += u64::from(loc0.tests - loc.tests);
+            fallbacks += usize::from(!loc.inside);
+        }
+        assert!(saved > 3000, "masks saved only {saved} tests");
+        assert!(fallbacks > 30, "only {fallbacks} fallbacks");
+    }
+}

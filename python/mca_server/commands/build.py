@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -27,6 +28,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=10_000,
         metavar="N",
         help="random parameters at which the law is checked against Clarabel (default 10000)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=min(2, os.cpu_count() or 1),
+        metavar="N",
+        help="processes (default: 2 if the machine has 2 cores): a helper computes region "
+        "facets during the mp-QP and the verification's solves run during the tree; "
+        "1 = everything in this process (same table either way)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress, no statistics")
 
@@ -55,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         output,
         progress=not args.quiet,
         verify_points=args.verify_points,
+        verify_workers=args.workers,
         on_axis=lambda t, s: say(_stats(t, s)),
     )
     size = output.stat().st_size

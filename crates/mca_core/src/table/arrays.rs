@@ -14,7 +14,9 @@ pub(super) struct ArrayReader<'a> {
     pub(super) payload: &'a [u8],
 }
 
-const REQUIRED: [(&str, &str); 17] = [
+/// Every array of an axis with its dtype; the last, `leaf_facet_skip` (format 1.1), may be
+/// absent.
+const ARRAYS: [(&str, &str); 18] = [
     ("H", "f64"),
     ("F", "f64"),
     ("f", "f64"),
@@ -32,6 +34,7 @@ const REQUIRED: [(&str, &str); 17] = [
     ("tree_children", "i32"),
     ("leaf_offsets", "u32"),
     ("leaf_regions", "u32"),
+    ("leaf_facet_skip", "u64"),
 ];
 
 impl<'a> ArrayReader<'a> {
@@ -135,6 +138,22 @@ impl<'a> ArrayReader<'a> {
             .collect())
     }
 
+    /// An array that may be absent (an empty vector then).
+    pub(super) fn optional_u64s(&self, name: &str) -> Result<Vec<u64>, CoreError> {
+        if !self.arrays.contains_key(name) {
+            return Ok(Vec::new());
+        }
+        let raw = self.bytes(name, "u64", 8, &[None])?;
+        Ok(raw
+            .chunks_exact(8)
+            .map(|c| {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(c);
+                u64::from_le_bytes(b)
+            })
+            .collect())
+    }
+
     pub(super) fn i32s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<i32>, CoreError> {
         let raw = self.bytes(name, "i32", 4, want)?;
         Ok(raw
@@ -147,14 +166,14 @@ impl<'a> ArrayReader<'a> {
             .collect())
     }
 
-    /// No two required (non-empty) arrays share a byte. Call after every array was read.
+    /// No two (non-empty) arrays share a byte. Call after every array was read.
     pub(super) fn check_overlap(&self) -> Result<(), CoreError> {
-        let mut spans: Vec<(u64, u64, &str)> = Vec::with_capacity(REQUIRED.len());
-        for (name, dtype) in REQUIRED {
+        let mut spans: Vec<(u64, u64, &str)> = Vec::with_capacity(ARRAYS.len());
+        for (name, dtype) in ARRAYS {
             let Some(spec) = self.arrays.get(name) else {
                 continue;
             };
-            let elem = if dtype == "f64" { 8 } else { 4 };
+            let elem = if matches!(dtype, "f64" | "u64") { 8 } else { 4 };
             // Reading succeeded, so the size does not overflow.
             let nbytes: u64 = spec.shape.iter().product::<u64>() * elem;
             if nbytes > 0 {

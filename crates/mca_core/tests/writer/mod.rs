@@ -68,6 +68,8 @@ pub struct AxisArrays {
     pub tree_children: Vec<i32>,
     pub leaf_offsets: Vec<u32>,
     pub leaf_regions: Vec<u32>,
+    /// Format 1.1's optional masks (written only when non-empty).
+    pub leaf_facet_skip: Vec<u64>,
 }
 
 impl AxisArrays {
@@ -246,6 +248,15 @@ pub fn parts(axes: &[AxisArrays], config: Value) -> Parts {
         }
         let spec = push_array(&mut payload, &i32_bytes(&ax.tree_children), "i32", &[nn, 2]);
         arrays.insert("tree_children".into(), spec);
+        if !ax.leaf_facet_skip.is_empty() {
+            let bytes: Vec<u8> = ax
+                .leaf_facet_skip
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect();
+            let spec = push_array(&mut payload, &bytes, "u64", &[ax.leaf_facet_skip.len()]);
+            arrays.insert("leaf_facet_skip".into(), spec);
+        }
         axes_meta.push(ax.meta(Value::Object(arrays)));
     }
     while payload.len() % 8 != 0 {
@@ -411,6 +422,7 @@ pub fn synthetic(o: Synth) -> AxisArrays {
         tree_children: b.children,
         leaf_offsets: b.leaf_offsets,
         leaf_regions: b.leaf_regions,
+        leaf_facet_skip: Vec::new(),
     }
 }
 
