@@ -244,6 +244,8 @@ class Server:
                 max(1, e.realtime_priority - 1), exclude={self.recorder.native_id}
             )
         self.engine.start()
+        if e.realtime_priority > 0:
+            self.realtime += "; " + _lock_memory()
         self._event("info", what="started", table_hash=self.table_hash)
         for name, target in (("mca-input", self._input_loop), ("mca-drain", self._drain_loop)):
             t = threading.Thread(target=target, name=name, daemon=True)
@@ -504,6 +506,25 @@ def _realtime_threads(priority: int, exclude: set[int | None]) -> str:
         except (PermissionError, ProcessLookupError, OSError):
             failed += 1
     return f"SCHED_FIFO {priority}: {done} threads" + (f", {failed} refused" if failed else "")
+
+
+def _lock_memory() -> str:
+    """``mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT)``: every page of this process stays
+    in RAM once touched, so that a reclaim of the page cache (``drop_caches``) cannot make
+    the tick thread fault its code back in from disk (stalls of tens of ms were seen). With
+    ONFAULT nothing is faulted in up front (thread stacks keep their small RSS)."""
+    import ctypes
+    import os
+
+    mcl_current, mcl_future, mcl_onfault = 1, 2, 4  # <sys/mman.h> on Linux
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        rc = libc.mlockall(mcl_current | mcl_future | mcl_onfault)
+    except (OSError, AttributeError) as exc:
+        return f"memory not locked ({exc})"
+    if rc != 0:
+        return f"memory not locked ({os.strerror(ctypes.get_errno())})"
+    return "memory locked"
 
 
 def _request_of(query: zenoh.Query) -> str:
