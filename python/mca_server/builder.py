@@ -28,8 +28,11 @@ def build_axis(
     verify_workers: int = 1,
 ) -> AxisTable:
     """The verified explicit law of ``axis``; raises ``BuildError`` if verification fails.
-    ``verify_workers``: processes for the verification's Clarabel solves (see
-    ``verify_table``)."""
+
+    ``verify_workers`` > 1 uses other processes (forked: call it from a process without
+    threads): a helper computes region facets during the mp-QP, and the verification's
+    Clarabel solves run in the background while the tree is built. The regions, laws and
+    tree are the same for any value."""
     t0 = time.perf_counter()
     p = build_problem(cfg, axis)
     # progress bar when asked for, or automatically when stderr is a terminal
