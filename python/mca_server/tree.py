@@ -185,7 +185,6 @@ class QueryOrder:
     leaf_regions: NDArray[np.uint32]  # each leaf's candidates, most often the answer first
     facet_order: list[NDArray[np.int64]]  # per region: its facets, most often violated first
     leaf_facet_skip: NDArray[np.uint64]  # per leaf_regions entry: facets the cell implies
-    samples: int
 
 
 def order_for_queries(
@@ -252,7 +251,7 @@ def order_for_queries(
         positions = positions[positions < 64].astype(np.uint64)
         if positions.size:
             skip[k] = np.bitwise_or.reduce(np.left_shift(np.uint64(1), positions))
-    return QueryOrder(np.ascontiguousarray(leaf_regions), facet_order, skip, samples)
+    return QueryOrder(np.ascontiguousarray(leaf_regions), facet_order, skip)
 
 
 SKIP_MARGIN = 1e-10  # a facet is implied by a cell if its value at every cell vertex is ≤ this

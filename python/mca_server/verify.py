@@ -575,30 +575,17 @@ def _feasibility_issues(
     rep.feasible = int(is_opt.sum())
     rep.infeasible = int(is_inf.sum())
     issues: list[tuple[int, str]] = []
-    for i in np.flatnonzero(is_opt & ~defined):
-        m = feasibility_margin(table, pts[i])
-        if abs(m) <= BAND_TOL:
-            rep.band += 1
-        else:
-            issues.append(
-                (
-                    int(i),
-                    f"theta={pts[i].tolist()}: QP feasible (margin {m:.3g}) "
-                    "but the table says infeasible",
-                )
-            )
-    for i in np.flatnonzero(is_inf & defined):
-        m = feasibility_margin(table, pts[i])
-        if abs(m) <= BAND_TOL:
-            rep.band += 1
-        else:
-            issues.append(
-                (
-                    int(i),
-                    f"theta={pts[i].tolist()}: QP infeasible (margin {m:.3g}) "
-                    "but the table returns a move",
-                )
-            )
+    disagreements = (
+        (is_opt & ~defined, "QP feasible (margin {m:.3g}) but the table says infeasible"),
+        (is_inf & defined, "QP infeasible (margin {m:.3g}) but the table returns a move"),
+    )
+    for mask, what in disagreements:
+        for i in np.flatnonzero(mask):
+            m = feasibility_margin(table, pts[i])
+            if abs(m) <= BAND_TOL:
+                rep.band += 1
+            else:
+                issues.append((int(i), f"theta={pts[i].tolist()}: " + what.format(m=m)))
     for i in np.flatnonzero(~is_opt & ~is_inf):
         detail = ref.details.get(int(i), "failed")
         issues.append((int(i), f"theta={pts[i].tolist()}: Clarabel failed ({detail})"))

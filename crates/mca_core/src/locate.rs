@@ -135,16 +135,15 @@ impl AxisTable {
             return NON_FINITE;
         }
         with_theta!(theta, |t| {
-            let (leaf, descent_tests) = self.descend(t);
-            let candidates = self.leaf_candidates(leaf);
+            let (leaf, mut tests) = self.descend(t);
+            let candidates = self.leaf_entries(leaf);
             // The first candidate is usually the answer: evaluate its law before testing
             // its facets, so that the law's memory loads overlap the tests (the result is
-            // the same; it is recomputed when another region is found).
-            let first = candidates[0] as usize;
+            // the same; it is recomputed when another region is found). Leaves are never
+            // empty (checked at load).
+            let first = candidates.clone().next().map_or(0, |c| c.region as usize);
             self.law_with(t, first, u_out);
-            let mut tests = descent_tests;
-            let (region, inside) =
-                self.scan(t, self.in_box(theta), self.leaf_entries(leaf), &mut tests);
+            let (region, inside) = self.scan(t, self.in_box(theta), candidates, &mut tests);
             if region as usize != first {
                 self.law_with(t, region as usize, u_out);
             }
@@ -263,14 +262,6 @@ impl AxisTable {
             facets_to: self.region_facet_offsets[i + 1],
             skip,
         }
-    }
-
-    /// Candidate regions of a leaf, in stored order (never empty: checked at load).
-    #[inline(always)]
-    fn leaf_candidates(&self, leaf: usize) -> &[u32] {
-        let lo = self.leaf_offsets[leaf] as usize;
-        let hi = self.leaf_offsets[leaf + 1] as usize;
-        &self.leaf_regions[lo..hi]
     }
 
     /// The first region of `regions` containing θ, else the first with the least worst

@@ -14,6 +14,17 @@ pub(super) struct ArrayReader<'a> {
     pub(super) payload: &'a [u8],
 }
 
+/// The little-endian words of `raw` (whose length is a multiple of `N`: `bytes` checked it).
+fn words<const N: usize, T>(raw: &[u8], from_le: fn([u8; N]) -> T) -> Vec<T> {
+    raw.chunks_exact(N)
+        .map(|c| {
+            let mut b = [0u8; N];
+            b.copy_from_slice(c);
+            from_le(b)
+        })
+        .collect()
+}
+
 /// Every array of an axis with its dtype; the last, `leaf_facet_skip` (format 1.1), may be
 /// absent.
 const ARRAYS: [(&str, &str); 18] = [
@@ -107,15 +118,7 @@ impl<'a> ArrayReader<'a> {
     }
 
     pub(super) fn f64s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<f64>, CoreError> {
-        let raw = self.bytes(name, "f64", 8, want)?;
-        let values: Vec<f64> = raw
-            .chunks_exact(8)
-            .map(|c| {
-                let mut b = [0u8; 8];
-                b.copy_from_slice(c);
-                f64::from_le_bytes(b)
-            })
-            .collect();
+        let values = words(self.bytes(name, "f64", 8, want)?, f64::from_le_bytes);
         if let Some(index) = values.iter().position(|v| !v.is_finite()) {
             return Err(CoreError::NonFinite {
                 axis: self.axis.into(),
@@ -128,14 +131,7 @@ impl<'a> ArrayReader<'a> {
 
     pub(super) fn u32s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<u32>, CoreError> {
         let raw = self.bytes(name, "u32", 4, want)?;
-        Ok(raw
-            .chunks_exact(4)
-            .map(|c| {
-                let mut b = [0u8; 4];
-                b.copy_from_slice(c);
-                u32::from_le_bytes(b)
-            })
-            .collect())
+        Ok(words(raw, u32::from_le_bytes))
     }
 
     /// An array that may be absent (an empty vector then).
@@ -144,26 +140,12 @@ impl<'a> ArrayReader<'a> {
             return Ok(Vec::new());
         }
         let raw = self.bytes(name, "u64", 8, &[None])?;
-        Ok(raw
-            .chunks_exact(8)
-            .map(|c| {
-                let mut b = [0u8; 8];
-                b.copy_from_slice(c);
-                u64::from_le_bytes(b)
-            })
-            .collect())
+        Ok(words(raw, u64::from_le_bytes))
     }
 
     pub(super) fn i32s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<i32>, CoreError> {
         let raw = self.bytes(name, "i32", 4, want)?;
-        Ok(raw
-            .chunks_exact(4)
-            .map(|c| {
-                let mut b = [0u8; 4];
-                b.copy_from_slice(c);
-                i32::from_le_bytes(b)
-            })
-            .collect())
+        Ok(words(raw, i32::from_le_bytes))
     }
 
     /// No two (non-empty) arrays share a byte. Call after every array was read.
