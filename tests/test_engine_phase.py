@@ -23,10 +23,14 @@ COL = {name: i for i, name in enumerate(_core.TICK_COLUMNS)}
 
 
 class Feeder:
-    """Pushes one sample per period at ``first_ns + k · period`` (sleep to the grid point)."""
+    """Pushes one sample per period at ``first_ns + k · period`` (sleep to the grid point);
+    every ``late_every``-th sample (0 = none) ``late_ns`` later than that."""
 
-    def __init__(self, engine: _core.Engine, first_ns: int) -> None:
+    def __init__(
+        self, engine: _core.Engine, first_ns: int, late_every: int = 0, late_ns: int = 0
+    ) -> None:
         self.engine, self.first_ns = engine, first_ns
+        self.late_every, self.late_ns = late_every, late_ns
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.sent = 0
@@ -35,6 +39,8 @@ class Feeder:
         k = 0
         while not self.stop.is_set():
             due = self.first_ns + k * PERIOD_NS
+            if self.late_every and (k + 1) % self.late_every == 0:
+                due += self.late_ns
             wait_ns = due - time.monotonic_ns()
             if wait_ns > 0:
                 time.sleep(wait_ns * 1e-9)
@@ -66,7 +72,9 @@ def _leads_us(ticks: np.ndarray) -> np.ndarray:
 
 def _started(phase_lock: bool, target_us: float = 125.0) -> tuple[_core.Engine, int]:
     """A running engine and the deadline of its first tick (ns)."""
-    engine = _core.Engine(TABLE, spin_us=100.0, phase_lock=phase_lock, phase_target_us=target_us)
+    engine = _core.Engine(
+        TABLE, spin_us=100.0, phase_lock=phase_lock, phase_target_us=target_us, input_wait_us=0.0
+    )
     engine.start()
     assert engine.wait(1.0)
     first = _ticks(engine)
@@ -164,3 +172,44 @@ def test_a_configured_target_and_the_lock_keeps_the_grid_when_inputs_stop() -> N
     assert status["phase_shift_us"] == shift_us  # no move after the inputs stopped
     assert shift_us != 0.0
     np.testing.assert_array_equal(np.diff(ticks[:, COL["tick"]]), np.ones(len(ticks) - 1))
+
+
+def _late_sample_run(wait_us: float) -> tuple[dict[str, object], np.ndarray]:
+    """Samples sent 350 µs before each deadline (Python wakes ~50..300 µs late), every 5th one
+    450 µs later, so that it misses its deadline by ~100..400 µs. Returns the status and, for
+    those late samples, start of the tick that used them − their receive time (ns)."""
+    engine = _core.Engine(TABLE, spin_us=100.0, phase_lock=False, input_wait_us=wait_us)
+    engine.start()
+    try:
+        assert engine.wait(1.0)
+        d0 = int(_ticks(engine)[0, COL["deadline_ns"]])
+        with Feeder(engine, d0 + 20 * PERIOD_NS - 350_000, late_every=5, late_ns=450_000):
+            time.sleep(1.0)
+        engine.stop()
+        status = engine.status()
+        _, ticks, events = engine.drain()
+    finally:
+        engine.stop()
+    deadlines = ticks[:, COL["deadline_ns"]]
+    # the grid itself does not move: deadlines stay one period apart, no tick skipped
+    np.testing.assert_array_equal(np.diff(deadlines), np.full(len(deadlines) - 1, PERIOD_NS))
+    tick_ids = ticks[:, COL["tick"]].astype(int).tolist()
+    start = dict(zip(tick_ids, ticks[:, COL["start_ns"]].tolist(), strict=True))
+    late = [e for e in events if e["kind"] == "input" and e["seq"] % 5 == 0]
+    return status, np.array([start[e["tick"]] - e["receive_ns"] for e in late])
+
+
+def test_a_due_sample_that_misses_its_deadline_is_waited_for() -> None:
+    with pytest.raises(errors.ConfigError):
+        _core.Engine(TABLE, input_wait_us=1000.0)
+    waited, with_wait = _late_sample_run(800.0)
+    plain, without = _late_sample_run(0.0)
+    n = len(with_wait)
+    assert n > 150 and len(without) > 150
+    assert waited["input_wait_us"] == 800.0 and plain["input_wait_us"] == 0.0
+    # without the wait a late sample waits for the next tick; with it, its own tick starts
+    # as soon as it is there
+    assert np.median(without) > 400_000, np.median(without)
+    assert np.median(with_wait) < 100_000, np.median(with_wait)
+    assert int(waited["input_waits"]) >= n // 2, (waited, n)  # type: ignore[call-overload]
+    assert plain["input_waits"] == 0 and plain["input_wait_timeouts"] == 0

@@ -1,5 +1,5 @@
-"""The server's memory lock (``engine.realtime_priority > 0``), in a child process so that the
-test runner's own memory is not locked."""
+"""The server's process memory settings (``mca_server.process_memory``), each in a child
+process so that the test runner's own heap and memory are left alone."""
 
 from __future__ import annotations
 
@@ -8,19 +8,57 @@ import subprocess
 import sys
 
 
-def test_memory_lock_reports_its_outcome() -> None:
-    code = (
-        "from mca_server.service import _lock_memory\n"
-        "print(_lock_memory())\n"
-        "print(open('/proc/self/status').read())\n"
-    )
-    out = subprocess.run(
+def _run(code: str) -> str:
+    return subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60
     ).stdout
-    verdict, status = out.split("\n", 1)
+
+
+def test_memory_lock_reports_its_outcome() -> None:
+    code = (
+        "from mca_server.process_memory import lock_memory\n"
+        "print(lock_memory())\n"
+        "print(open('/proc/self/status').read())\n"
+    )
+    verdict, status = _run(code).split("\n", 1)
     locked_kb = int(next(ln for ln in status.splitlines() if ln.startswith("VmLck:")).split()[1])
     if os.geteuid() == 0:  # root may lock any amount: the lock must take and pin pages
         assert verdict == "memory locked"
         assert locked_kb > 0
     else:  # an unprivileged run may be refused; it must say so and not raise
         assert verdict == "memory locked" or verdict.startswith("memory not locked (")
+
+
+# Frees a 4 MiB block (glibc then raises its dynamic mmap threshold to 4 MiB), allocates
+# 512 kiB in the main thread and prints where it lies: in an anonymous mapping of its own
+# when large blocks are mapped apart, in the [heap] (the main arena) otherwise.
+_PROBE = """
+import ctypes, sys
+from mca_server.process_memory import tune_malloc
+if sys.argv[1] == "tuned":
+    print(tune_malloc())
+else:
+    print("default")
+libc = ctypes.CDLL(None)
+libc.malloc.restype = ctypes.c_void_p
+libc.malloc.argtypes = [ctypes.c_size_t]
+libc.free.argtypes = [ctypes.c_void_p]
+libc.free(libc.malloc(4 << 20))
+p = libc.malloc(512 << 10)
+for line in open("/proc/self/maps"):
+    lo, hi = (int(x, 16) for x in line.split()[0].split("-"))
+    if lo <= p < hi:
+        print("heap" if line.rstrip().endswith("[heap]") else "mapped")
+"""
+
+
+def test_tuned_malloc_maps_large_blocks_on_their_own() -> None:
+    tuned = subprocess.run(
+        [sys.executable, "-c", _PROBE, "tuned"], capture_output=True, text=True, check=True
+    ).stdout.split()
+    default = subprocess.run(
+        [sys.executable, "-c", _PROBE, "default"], capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert " ".join(tuned[:-1]).startswith("malloc tuned (arenas <= 2"), tuned
+    assert tuned[-1] == "mapped", tuned
+    assert default[-1] == "heap", default  # the probe can tell the difference

@@ -5,6 +5,13 @@
 Starts ``mca serve`` as its own process (default config, cached default table) and, in this
 process, a simulator that publishes the built-in drives back to back at 1 kHz over Zenoh on
 loopback. Engages, runs, parks, stops the server, then audits the log with ``mca replay``.
+Like an operator, it engages again whenever the server went idle (a stall of the machine
+longer than ``supervisor.stale_timeout_s`` parks it on stale input) and counts those parks.
+
+Baseline in the same run: before the soak, ``cyclictest`` (Debian ``rt-tests``, the
+reference wake-up latency test: SCHED_FIFO 80, memory locked, 1 ms absolute timer) measures
+what this machine itself allows for ``--baseline-s`` seconds; its wake-ups later than 2 ms
+are the floor under the server's late ticks.
 Prints: late ticks (> 2 ms) and the worst lateness, input→command latency p50/p99/p99.9/max
 from the MCAP, lost samples, the server's RSS after warm-up and at the end, the log size
 and the audit time. Exit code 1 if a target is missed:
@@ -17,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -49,6 +57,36 @@ def _rss_kb(pid: int) -> int:
     return 0
 
 
+def _machine_floor(seconds: float) -> dict[str, object]:
+    """cyclictest's wake-up latencies on this machine (or why there are none)."""
+    exe = shutil.which("cyclictest")
+    if exe is None or seconds <= 0:
+        return {"cyclictest": "not run" if exe else "not installed (apt install rt-tests)"}
+    cmd = [exe, "-m", "-p", "80", "-i", "1000", "-D", f"{int(seconds)}", "-q", "-h", "100000"]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=False).stdout
+    hist = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[0].isdigit():
+            hist[int(parts[0])] = int(parts[1])
+    total = sum(hist.values())
+    if not total:
+        return {"cyclictest": f"no histogram (needs root?): {' '.join(cmd)}"}
+    late = {k: v for k, v in hist.items() if v}
+
+    def over(us: int) -> int:
+        return sum(v for k, v in hist.items() if k > us)
+
+    return {
+        "cyclictest_s": seconds,
+        "cyclictest_wakeups": total,
+        "cyclictest_max_us": max(late),
+        "cyclictest_p99_us": next(k for k in sorted(late) if over(k) <= 0.01 * total),
+        "cyclictest_over_1ms": over(1000),
+        "cyclictest_over_2ms": over(2000),
+    }
+
+
 def _drive(minutes: float) -> np.ndarray:
     parts, t0 = [], 0.0
     names = [n for n in scenarios.NAMES]
@@ -79,6 +117,8 @@ def main() -> int:
     # measured here: the server's RSS grows ~3-4 MB in the first 2-3 minutes (allocator
     # arenas, zenoh buffers), then stays flat; growth is judged after this warm-up
     ap.add_argument("--warmup-s", type=float, default=180.0)
+    ap.add_argument("--baseline-s", type=float, default=60.0,
+                    help="seconds of cyclictest before the soak (0 = skip)")  # fmt: skip
     ap.add_argument("--config", help="base config TOML (default: the built-in default)")
     ap.add_argument("--table", help="its table (default: the cached build of the config)")
     args = ap.parse_args()
@@ -97,6 +137,8 @@ def main() -> int:
     ready = out / "ready.json"
     ready.unlink(missing_ok=True)
     drive = _drive(args.minutes)
+    floor = _machine_floor(args.baseline_s)
+    print("machine floor:", floor, flush=True)
     print(f"soak: {args.minutes} min, {len(drive)} samples at 1 kHz, table {table}", flush=True)
     server = subprocess.Popen(
         [sys.executable, "-m", "mca_server", "serve", "--config", str(cfg_path), "--table",
@@ -121,11 +163,26 @@ def main() -> int:
     t.start()
     time.sleep(0.3)
     print("engage:", _control(session, keys.control, "engage"), flush=True)
+    state = {"now": "engaging"}
+    status_sub = session.declare_subscriber(
+        keys.status, lambda s: state.update(now=json.loads(s.payload.to_string())["state"])
+    )
     t_start = time.monotonic()
     rss: list[tuple[float, int]] = []
+    re_engaged, next_rss, last_engage = 0, 0.0, time.monotonic()
     while t.is_alive():
-        rss.append((time.monotonic() - t_start, _rss_kb(server.pid)))
-        t.join(timeout=5.0)
+        now = time.monotonic()
+        if now - t_start >= next_rss:
+            rss.append((now - t_start, _rss_kb(server.pid)))
+            next_rss += 5.0
+        # parked on stale input: the operator engages again (statuses older than the last
+        # engage may still say idle, hence the second's grace)
+        if state["now"] == "idle" and now - last_engage > 1.0:
+            re_engaged += 1
+            last_engage = now
+            _control(session, keys.control, "engage")
+        t.join(timeout=0.2)
+    status_sub.undeclare()  # type: ignore[no-untyped-call]
     print("park:", _control(session, keys.control, "park"), flush=True)
     time.sleep(cfg.supervisor.park_time_s + 0.5)
     rss.append((time.monotonic() - t_start, _rss_kb(server.pid)))
@@ -159,6 +216,8 @@ def main() -> int:
         "determinism_s": rep["determinism_time_s"],
         "replay_total_s": round(audit_s, 2),
         "sim_max_send_late_us": getattr(result.get("sim"), "max_late_us", None),
+        "stale_parks_re_engaged": re_engaged,
+        "machine_floor": floor,
     }
     print(json.dumps(figures, indent=1))
     targets = {

@@ -154,8 +154,15 @@ class Engine:
 
     ``phase_lock=True``: the grid slews by at most 20 µs per tick until the latest input
     arrives ``phase_target_us`` (default 125 µs; ConfigError unless below the period) before
-    the tick start (circular mean of tick start − receive time over ~16 inputs); without
-    inputs for 100 ticks it holds the grid. State in ``status()``."""
+    the tick deadline (circular mean of deadline − receive time over ~16 inputs); without
+    inputs for 100 ticks it holds the grid. State in ``status()``.
+
+    ``input_wait_us`` (default 300 µs; 0 = off; ConfigError unless below the period): while
+    inputs come at the tick rate (at least 15 samples over the last 16 ticks), a tick that
+    finds none queued at its deadline spins until one arrives, at most this long, then runs
+    (its start, hence its lateness, includes the wait; the grid does not move). A stopped
+    sender costs two waits. Counted in ``status()`` (``input_waits``,
+    ``input_wait_timeouts``)."""
 
     def __new__(
         cls,
@@ -168,6 +175,7 @@ class Engine:
         supervised: bool = True,
         phase_lock: bool = True,
         phase_target_us: float = 125.0,
+        input_wait_us: float = 300.0,
     ) -> Self: ...
     def start(self) -> None:
         """Start the tick thread (StateError if it already runs)."""
@@ -199,9 +207,9 @@ class Engine:
         max_lateness_us, max_compute_us, resyncs, inputs_received, inputs_dropped,
         requests_dropped, records_dropped, events_dropped, realtime ("not_requested" |
         "applied" | "failed" | "pending"), realtime_errno, period_ns, phase_lock ("off" |
-        "searching" | "slewing" | "locked" | "holding"), phase_lead_us (filtered tick start −
+        "searching" | "slewing" | "locked" | "holding"), phase_lead_us (filtered deadline −
         latest input receive, None before any input), phase_shift_us (sum of all grid moves),
-        phase_target_us, counters (dict)."""
+        phase_target_us, input_wait_us, input_waits, input_wait_timeouts, counters (dict)."""
     @property
     def state(self) -> str:
         """Supervisor state as of the last tick."""

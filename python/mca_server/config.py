@@ -111,6 +111,9 @@ _ENGINE = {
     "phase_target_us": Key(
         300.0, 10.0, 900.0, "us", "locked: inputs arrive this long before the tick starts"
     ),
+    "input_wait_us": Key(
+        300.0, 0.0, 900.0, "us", "a tick holds its start at most this long for a due, late input"
+    ),
 }
 _SERVICE = {
     "prefix": Key("mca", doc="key expression prefix"),
@@ -239,6 +242,7 @@ class Engine:
     realtime_priority: int
     phase_lock: int
     phase_target_us: float
+    input_wait_us: float
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ from mca_server import __version__, protocol
 from mca_server.config import Config
 from mca_server.errors import ConfigError, McaError, ProtocolError, TableError
 from mca_server.keys import CONTROL_REQUESTS, RigKeys
+from mca_server.process_memory import lock_memory, tune_malloc
 from mca_server.recorder import Recorder
 from mca_server.zenoh_config import server_config
 
@@ -157,6 +158,7 @@ class Server:
         self.session: zenoh.Session | None = None
         self.recorder: Recorder | None = None
         self.realtime = ""  # outcome of the SCHED_FIFO request for the I/O threads
+        self.memory = ""  # outcome of the malloc tuning
 
     def _default_log_path(self) -> Path:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
@@ -185,6 +187,7 @@ class Server:
         # Python only moves bytes here; a short switch interval keeps the drain thread from
         # waiting 5 ms (the default) for the GIL behind the recorder or the input thread.
         sys.setswitchinterval(2e-4)
+        self.memory = tune_malloc()  # before any thread of the server starts
         doc = self.config_document()
         table_bytes = self.table_path.read_bytes()
         attachments = [("config.json", "application/json", json.dumps(doc["config"]).encode())]
@@ -216,6 +219,7 @@ class Server:
             realtime_priority=e.realtime_priority,
             phase_lock=bool(e.phase_lock),
             phase_target_us=e.phase_target_us,
+            input_wait_us=e.input_wait_us,
         )
         zconf = self.options.zenoh_config
         if zconf is None:
@@ -245,8 +249,8 @@ class Server:
             )
         self.engine.start()
         if e.realtime_priority > 0:
-            self.realtime += "; " + _lock_memory()
-        self._event("info", what="started", table_hash=self.table_hash)
+            self.realtime += "; " + lock_memory()
+        self._event("info", what="started", table_hash=self.table_hash, memory=self.memory)
         for name, target in (("mca-input", self._input_loop), ("mca-drain", self._drain_loop)):
             t = threading.Thread(target=target, name=name, daemon=True)
             t.start()
@@ -416,6 +420,7 @@ class Server:
         st["commands_published"] = self._cmd_seq
         st["rig"] = self.cfg.service.rig
         st["io_realtime"] = self.realtime
+        st["memory"] = self.memory
         return st
 
     def _publish_status(self) -> None:
@@ -506,25 +511,6 @@ def _realtime_threads(priority: int, exclude: set[int | None]) -> str:
         except (PermissionError, ProcessLookupError, OSError):
             failed += 1
     return f"SCHED_FIFO {priority}: {done} threads" + (f", {failed} refused" if failed else "")
-
-
-def _lock_memory() -> str:
-    """``mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT)``: every page of this process stays
-    in RAM once touched, so that a reclaim of the page cache (``drop_caches``) cannot make
-    the tick thread fault its code back in from disk (stalls of tens of ms were seen). With
-    ONFAULT nothing is faulted in up front (thread stacks keep their small RSS)."""
-    import ctypes
-    import os
-
-    mcl_current, mcl_future, mcl_onfault = 1, 2, 4  # <sys/mman.h> on Linux
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        rc = libc.mlockall(mcl_current | mcl_future | mcl_onfault)
-    except (OSError, AttributeError) as exc:
-        return f"memory not locked ({exc})"
-    if rc != 0:
-        return f"memory not locked ({os.strerror(ctypes.get_errno())})"
-    return "memory locked"
 
 
 def _request_of(query: zenoh.Query) -> str:

@@ -17,7 +17,9 @@
 //! - **events** (tick → consumer): input verdicts, request verdicts, state changes.
 //!
 //! **Phase**: with `phase_lock` the grid slews (≤ 20 µs per tick) until inputs arrive
-//! ~125 µs before the tick start (see [`phase`]); [`Engine::shift_phase`] moves it by hand.
+//! ~125 µs before the tick deadline (see [`phase`]); [`Engine::shift_phase`] moves it by hand.
+//! With `input_wait_ns` a tick whose sample is due but late holds its start for it, at most
+//! that long ([`input_wait`]).
 //!
 //! A consumer blocked in [`Engine::wait`] is woken by `Thread::unpark` (a futex on Linux)
 //! right after the record is queued. The wake-up handshake is the store-buffering pattern with
@@ -35,7 +37,9 @@ use crate::sample::{Counters, InputVerdict, PlatformCommand, TickInfo, VehicleSa
 use crate::supervisor::{ControlRequest, SupervisorState};
 use crate::CoreError;
 
+pub mod input_wait;
 pub mod phase;
+use input_wait::{InputWait, WaitOutcome};
 use phase::PhaseLock;
 pub use phase::PhaseLockState;
 
@@ -66,8 +70,10 @@ pub struct EngineConfig {
     pub queue_capacity: usize,
     /// Slew the grid so that inputs arrive just before the tick start ([`phase`]).
     pub phase_lock: bool,
-    /// The lead the lock aims at: latest input receive this long before the tick start (ns).
+    /// The lead the lock aims at: latest input receive this long before the deadline (ns).
     pub phase_target_ns: u64,
+    /// Longest hold of a tick start for a due but late input (ns, < period; 0 = never).
+    pub input_wait_ns: u64,
 }
 
 impl Default for EngineConfig {
@@ -79,6 +85,7 @@ impl Default for EngineConfig {
             queue_capacity: 65536,
             phase_lock: true,
             phase_target_ns: phase::DEFAULT_TARGET_LEAD_NS,
+            input_wait_ns: input_wait::DEFAULT_WAIT_NS,
         }
     }
 }
@@ -88,7 +95,7 @@ impl Default for EngineConfig {
 pub struct TickTiming {
     /// The absolute deadline of this tick on the grid.
     pub deadline_ns: u64,
-    /// When the tick started computing (after the wait).
+    /// When the tick started computing (after the sleep, the spin and any input wait).
     pub start_ns: u64,
     /// When the command was ready.
     pub end_ns: u64,
@@ -184,10 +191,14 @@ pub struct EngineStatus {
     pub period_ns: u64,
     /// What the phase lock is doing.
     pub phase_lock: PhaseLockState,
-    /// Its filtered lead, tick start − latest input receive (ns); None = no estimate yet.
+    /// Its filtered lead, deadline − latest input receive (ns); None = no estimate yet.
     pub phase_lead_ns: Option<i64>,
     /// Sum of every grid move so far, by the lock and by [`Engine::shift_phase`] (ns).
     pub phase_shift_ns: i64,
+    /// Ticks that held their start for a late input and got it ([`input_wait`]).
+    pub input_waits: u64,
+    /// Ticks that held their start for the whole `input_wait_ns` and got no input.
+    pub input_wait_timeouts: u64,
     /// The cueing counters as of the last tick.
     pub counters: Counters,
 }
@@ -224,6 +235,8 @@ struct Shared {
     /// i64::MIN = no estimate.
     phase_lead_ns: AtomicI64,
     phase_shift_ns: AtomicI64,
+    input_waits: AtomicU64,
+    input_wait_timeouts: AtomicU64,
 }
 
 const RT_PENDING: i32 = i32::MIN;
@@ -316,6 +329,13 @@ impl Engine {
                 config.phase_target_ns as f64 / 1e3
             )));
         }
+        if config.input_wait_ns >= period_ns {
+            return Err(CoreError::Config(format!(
+                "engine.input_wait must be below the period ({} us), got {} us",
+                period_ns as f64 / 1e3,
+                config.input_wait_ns as f64 / 1e3
+            )));
+        }
         let cap = config.queue_capacity;
         let shared = Arc::new(Shared {
             inputs: ArrayQueue::new(cap),
@@ -349,6 +369,8 @@ impl Engine {
             ),
             phase_lead_ns: AtomicI64::new(i64::MIN),
             phase_shift_ns: AtomicI64::new(0),
+            input_waits: AtomicU64::new(0),
+            input_wait_timeouts: AtomicU64::new(0),
         });
         Ok(Engine {
             shared,
@@ -384,11 +406,15 @@ impl Engine {
             period_ns,
             self.config.phase_target_ns,
         );
+        let pacing = Pacing {
+            lock,
+            wait: InputWait::new(self.config.input_wait_ns),
+        };
         let spawned = std::thread::Builder::new()
             .name("mca-tick".into())
             .spawn(move || {
                 tick_loop(
-                    cueing, &shared, period_ns, spin_ns, priority, first_tick, lock,
+                    cueing, &shared, period_ns, spin_ns, priority, first_tick, pacing,
                 )
             });
         match spawned {
@@ -580,6 +606,8 @@ impl Engine {
                 v => Some(v),
             },
             phase_shift_ns: s.phase_shift_ns.load(Ordering::Relaxed),
+            input_waits: s.input_waits.load(Ordering::Relaxed),
+            input_wait_timeouts: s.input_wait_timeouts.load(Ordering::Relaxed),
             counters,
         }
     }
@@ -592,6 +620,12 @@ impl Drop for Engine {
     }
 }
 
+/// What moves the tick starts off the plain grid: the phase lock and the input wait.
+struct Pacing {
+    lock: PhaseLock,
+    wait: InputWait,
+}
+
 /// The tick thread. Allocation-free after the first lines (priority, clock read).
 fn tick_loop(
     mut cueing: Cueing,
@@ -600,8 +634,9 @@ fn tick_loop(
     spin_ns: u64,
     priority: i32,
     first_tick: u64,
-    mut lock: PhaseLock,
+    pacing: Pacing,
 ) -> Cueing {
+    let Pacing { mut lock, mut wait } = pacing;
     let rt = if priority > 0 {
         match os::set_fifo_priority(priority) {
             Ok(()) => 1,
@@ -630,6 +665,22 @@ fn tick_loop(
         while start_ns < deadline_ns {
             std::hint::spin_loop();
             start_ns = monotonic_ns();
+        }
+        let (waited, after_wait_ns) = wait.wait(
+            deadline_ns,
+            start_ns,
+            || !shared.inputs.is_empty() || shared.stop.load(Ordering::Relaxed),
+            monotonic_ns,
+        );
+        start_ns = after_wait_ns;
+        match waited {
+            WaitOutcome::NoWait => {}
+            WaitOutcome::Arrived => {
+                shared.input_waits.fetch_add(1, Ordering::Relaxed);
+            }
+            WaitOutcome::TimedOut => {
+                shared.input_wait_timeouts.fetch_add(1, Ordering::Relaxed);
+            }
         }
 
         // Control requests, in order.
@@ -672,6 +723,7 @@ fn tick_loop(
             });
         }
 
+        wait.observe(n_inputs);
         let info = cueing.tick(&mut command);
         let end_ns = monotonic_ns();
         if info.state != last_state {
@@ -721,8 +773,9 @@ fn tick_loop(
             *counters = cueing.counters();
         }
 
-        // Phase: the lock's slew plus any manual shift, applied to the next deadline.
-        let lead_ns = new_receive_ns.map(|r| start_ns as i64 - r as i64);
+        // Phase: the lock's slew plus any manual shift, applied to the next deadline. The lead
+        // is taken from the deadline, so a sample that a held tick waited for reads as late.
+        let lead_ns = new_receive_ns.map(|r| deadline_ns as i64 - r as i64);
         let manual_ns = shared
             .pending_shift_ns
             .swap(0, Ordering::SeqCst)
@@ -751,6 +804,7 @@ fn tick_loop(
             grid_index = 0;
             shared.resyncs.fetch_add(1, Ordering::Relaxed);
             lock.reset();
+            wait.reset();
         }
     }
     if let Ok(mut counters) = shared.counters.lock() {

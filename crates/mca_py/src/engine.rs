@@ -26,7 +26,7 @@ impl PyEngine {
     #[new]
     #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, spin_us = 100.0,
                         realtime_priority = 0, queue_capacity = 65536, supervised = true,
-                        phase_lock = true, phase_target_us = 125.0))]
+                        phase_lock = true, phase_target_us = 125.0, input_wait_us = 300.0))]
     #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         table_path: PathBuf,
@@ -38,6 +38,7 @@ impl PyEngine {
         supervised: bool,
         phase_lock: bool,
         phase_target_us: f64,
+        input_wait_us: f64,
     ) -> PyResult<Self> {
         let algorithm = names::algorithm(algorithm)?;
         if !(tick_rate_hz.is_finite() && tick_rate_hz > 0.0) {
@@ -50,6 +51,11 @@ impl PyEngine {
                 "phase_target_us must be a number >= 0, got {phase_target_us}"
             )));
         }
+        if !(input_wait_us.is_finite() && input_wait_us >= 0.0) {
+            return Err(input(format!(
+                "input_wait_us must be a number >= 0, got {input_wait_us}"
+            )));
+        }
         let table = table::load(&table_path)?;
         let cueing =
             Cueing::new(&table, algorithm, 1.0 / tick_rate_hz, supervised).map_err(to_py)?;
@@ -60,6 +66,7 @@ impl PyEngine {
             queue_capacity,
             phase_lock,
             phase_target_ns: (phase_target_us * 1e3).round() as u64,
+            input_wait_ns: (input_wait_us * 1e3).round() as u64,
         };
         let engine = Engine::new(cueing, config).map_err(to_py)?;
         Ok(PyEngine { engine })
@@ -208,6 +215,12 @@ impl PyEngine {
             "phase_target_us",
             self.engine.config().phase_target_ns as f64 / 1e3,
         )?;
+        d.set_item(
+            "input_wait_us",
+            self.engine.config().input_wait_ns as f64 / 1e3,
+        )?;
+        d.set_item("input_waits", s.input_waits)?;
+        d.set_item("input_wait_timeouts", s.input_wait_timeouts)?;
         d.set_item("counters", rows::counters(py, &s.counters)?)?;
         Ok(d)
     }

@@ -3,7 +3,7 @@
 //! A simulator sending at the tick rate on its own absolute grid delivers its samples at a
 //! fixed but random phase relative to the engine's grid, so a sample waits up to a whole
 //! period for the tick that uses it. The lock measures the **lead** of every tick that took
-//! a new sample, `lead = tick start − receive time of the latest sample`, filters it on the
+//! a new sample, `lead = tick deadline − receive time of the latest sample`, filters it on the
 //! circle (innovations are wrapped into one period around the estimate, so a lead that jumps
 //! across the tick edge does not drag the mean through the middle) and slews the grid by at
 //! most [`MAX_SLEW_NS`] per tick until the lead sits at the target
@@ -16,7 +16,7 @@
 //! [`HOLD_TICKS`] ticks the lock holds: the grid stays where it is. Plain integer
 //! arithmetic, no allocation.
 
-/// Where the lock puts the latest sample by default: this long before the tick start (ns).
+/// Where the lock puts the latest sample by default: this long before the tick deadline (ns).
 pub const DEFAULT_TARGET_LEAD_NS: u64 = 125_000;
 /// Largest grid move per tick made by the lock (ns).
 pub const MAX_SLEW_NS: i64 = 20_000;
@@ -149,7 +149,7 @@ impl PhaseLock {
         }
     }
 
-    /// One tick: `lead_ns` = start − receive of the latest new sample of this tick (None =
+    /// One tick: `lead_ns` = deadline − receive of the latest new sample of this tick (None =
     /// no new sample). Returns the grid move for the next tick (ns; 0 = none), already
     /// accounted in the estimate.
     pub fn update(&mut self, lead_ns: Option<i64>) -> i64 {
