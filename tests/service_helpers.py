@@ -85,14 +85,18 @@ def start_server(
 
 
 def stop(proc: subprocess.Popen[bytes], timeout_s: float = 15.0) -> int:
+    """SIGTERM, wait, return the exit code; the process's stderr is printed (shown by pytest
+    on failure) when the code is not 0."""
     if proc.poll() is None:
         proc.send_signal(signal.SIGTERM)
     try:
-        proc.wait(timeout=timeout_s)
+        _out, err = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
         proc.kill()
-        proc.wait()
+        proc.communicate()
         raise
+    if proc.returncode != 0 and err:
+        print(f"exit {proc.returncode}, stderr:\n{err.decode(errors='replace')[-4000:]}")
     return proc.returncode
 
 
@@ -164,7 +168,15 @@ def _collect(endpoint: str, rig: str, out: str) -> None:
     sub = session.declare_subscriber(
         f"mca/{rig}/platform/command", zenoh.handlers.RingChannel(1 << 20)
     )
+    # A new subscription's route takes a moment to settle: once, samples 225..228 were lost
+    # right after the first one arrived. Commands count from "ready": samples flowing, then
+    # 0.3 s more, and what came before is dropped.
+    deadline = time.monotonic() + 10.0
+    while sub.try_recv() is None and time.monotonic() < deadline:
+        time.sleep(0.001)
     time.sleep(0.3)
+    while sub.try_recv() is not None:
+        pass
     print("ready", flush=True)
     chunks: list[bytes] = []
     while not stop_ev.is_set():

@@ -114,9 +114,9 @@ def main() -> int:
     ap.add_argument("--realtime-priority", type=int, default=0,
                     help="SCHED_FIFO priority of the server (0 = off; needs root)")  # fmt: skip
     ap.add_argument("--out", default="out/soak")
-    # measured here: the server's RSS grows ~3-4 MB in the first 2-3 minutes (allocator
-    # arenas, zenoh buffers), then stays flat; growth is judged after this warm-up
-    ap.add_argument("--warmup-s", type=float, default=180.0)
+    # the server's RSS settles within ~30 s (table, zenoh and recorder buffers touched);
+    # growth is judged after this warm-up (docs/service.md §6)
+    ap.add_argument("--warmup-s", type=float, default=30.0)
     ap.add_argument("--baseline-s", type=float, default=60.0,
                     help="seconds of cyclictest before the soak (0 = skip)")  # fmt: skip
     ap.add_argument("--config", help="base config TOML (default: the built-in default)")

@@ -273,6 +273,10 @@ class Server:
             self._token.undeclare()  # type: ignore[no-untyped-call]
         with contextlib.suppress(Exception):
             self._sub.undeclare()  # type: ignore[no-untyped-call]  # wakes the input thread
+        # no control/config callback may run once the session and the interpreter go down
+        for name in ("_q_control", "_q_config"):
+            with contextlib.suppress(Exception):
+                getattr(self, name).undeclare()
         if self.engine is not None:
             self.engine.stop()
         for t in self._threads:
