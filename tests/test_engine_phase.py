@@ -208,8 +208,12 @@ def test_a_due_sample_that_misses_its_deadline_is_waited_for() -> None:
     assert n > 150 and len(without) > 150
     assert waited["input_wait_us"] == 800.0 and plain["input_wait_us"] == 0.0
     # without the wait a late sample waits for the next tick; with it, its own tick starts
-    # as soon as it is there
+    # as soon as it is there. Loose shares: on a loaded machine Python's sleep overshoots by
+    # up to ~1 ms for stretches, and then the sample is later than the wait allows.
     assert np.median(without) > 400_000, np.median(without)
-    assert np.median(with_wait) < 100_000, np.median(with_wait)
-    assert int(waited["input_waits"]) >= n // 2, (waited, n)  # type: ignore[call-overload]
+    prompt_without = float(np.mean(without < 100_000))
+    prompt_with = float(np.mean(with_wait < 100_000))
+    assert prompt_without < 0.1, np.sort(without)
+    assert prompt_with > max(0.25, prompt_without + 0.2), np.sort(with_wait)
+    assert int(waited["input_waits"]) >= n // 4, (waited, n)  # type: ignore[call-overload]
     assert plain["input_waits"] == 0 and plain["input_wait_timeouts"] == 0

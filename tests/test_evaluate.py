@@ -47,3 +47,22 @@ def test_core_run_ticks_like_cue_and_reports_the_bounds() -> None:
     # Braking from 80 km/h: the surge DOF is clamped by some bound part of the time.
     assert 0.0 < sum(v for k, v in b.items() if k.startswith("surge.core_bound_")) < 1.0
     assert b["fallback_share"] == 0.0
+
+
+def test_bounds_are_added_per_drive_and_no_algorithm_beats_them() -> None:
+    cfg = fast_config()
+    drives = [
+        ("braking", scenarios.drive("braking_step", rate_hz=100.0)),
+        ("lane", scenarios.drive("double_lane_change", rate_hz=100.0)),
+    ]
+    jobs = evaluate.make_jobs([("fast", cfg)], drives, ["mpc", "washout"])
+    rows = evaluate.run_jobs(jobs, workers=2)
+    evaluate.add_bounds(rows, jobs, workers=2)
+    by_drive: dict[str, set[float]] = {}
+    for row in rows:
+        bound = evaluate.num(row, "rmse_sf_bound")
+        assert 0.0 < bound <= evaluate.num(row, "rmse_sf") + 1e-9, row
+        by_drive.setdefault(str(row["drive"]), set()).add(bound)
+    assert all(len(v) == 1 for v in by_drive.values()), by_drive  # one solve per drive
+    assert by_drive["braking"] != by_drive["lane"]
+    assert "rmse_sf_bound" in evaluate.format_table(rows)

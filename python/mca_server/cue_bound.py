@@ -114,11 +114,14 @@ def axis_bound(f_m_s2: FloatArray, dt_s: float, lim: AxisLimits) -> float:
 
 
 def drive_bound(cfg: Config, vehicle: FloatArray, rate_hz: float = 1000.0) -> dict[str, float]:
-    """``{"surge": .., "sway": .., "rmse_sf_bound": ..}`` for a drive sampled at ``rate_hz``
-    (the input columns t,ax,ay,az,p,q,r)."""
+    """``{"surge": .., "sway": .., "rmse_sf_bound": ..}`` for a drive (the input columns
+    t,ax,ay,az,p,q,r at any rate), interpolated onto the tick grid of ``rate_hz``."""
     dt_s = 1.0 / rate_hz
+    t = vehicle[:, 0]
+    grid = t[0] + dt_s * np.arange(int(np.floor((t[-1] - t[0]) / dt_s + 1e-9)) + 1)
     out: dict[str, float] = {}
     for axis, tilt_axis, col in AXES:
-        out[axis] = axis_bound(vehicle[:, col], dt_s, axis_limits(cfg, axis, tilt_axis, dt_s))
+        f = np.interp(grid, t, vehicle[:, col])
+        out[axis] = axis_bound(f, dt_s, axis_limits(cfg, axis, tilt_axis, dt_s))
     out["rmse_sf_bound"] = math.hypot(out["surge"], out["sway"])
     return out

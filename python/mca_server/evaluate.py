@@ -161,6 +161,30 @@ def run_jobs(jobs: Sequence[Job], workers: int | None = None) -> list[dict[str, 
         return list(pool.map(run_job, jobs))
 
 
+def _bound_of(pair: tuple[Config, FloatArray]) -> float:
+    from mca_server.cue_bound import drive_bound
+
+    return drive_bound(*pair)["rmse_sf_bound"]
+
+
+def add_bounds(
+    rows: list[dict[str, object]], jobs: Sequence[Job], workers: int | None = None
+) -> None:
+    """Add ``rmse_sf_bound`` (``mca_server.cue_bound``: no algorithm within the config's
+    limits tracks better) to each row, one solve per (config, drive), on a process pool."""
+    keys = list({(j.config_label, j.drive_label): j for j in jobs}.items())
+    pairs = [(j.config, j.drive) for _, j in keys]
+    n = min(workers or default_workers(), len(pairs))
+    if n <= 1:
+        values = [_bound_of(p) for p in pairs]
+    else:
+        with ProcessPoolExecutor(max_workers=n) as pool:
+            values = list(pool.map(_bound_of, pairs))
+    bound = {k: v for (k, _), v in zip(keys, values, strict=True)}
+    for row, job in zip(rows, jobs, strict=True):
+        row["rmse_sf_bound"] = bound[(job.config_label, job.drive_label)]
+
+
 def make_jobs(
     configs: Sequence[tuple[str, Config]],
     drives: Sequence[tuple[str, FloatArray]],
@@ -179,9 +203,9 @@ def make_jobs(
 
 #: Columns shown by ``format_table`` (all columns go to CSV/JSON).
 SHOWN = (
-    "config", "drive", "algorithm", "rmse_sf", "rmse_sf_perceived", "surge.rmse", "sway.rmse",
-    "surge.delay_s", "sway.delay_s", "sway.false_cue_s", "surge.pos_use", "sway.pos_use",
-    "sway.tilt_rate_use", "violations",
+    "config", "drive", "algorithm", "rmse_sf", "rmse_sf_bound", "rmse_sf_perceived",
+    "surge.rmse", "sway.rmse", "surge.delay_s", "sway.delay_s", "sway.false_cue_s",
+    "surge.pos_use", "sway.pos_use", "sway.tilt_rate_use", "violations",
 )  # fmt: skip
 
 

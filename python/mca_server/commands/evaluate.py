@@ -23,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algorithm", action="append", choices=evaluate.ALGORITHMS,
                         help="repeat for several (default: "
                         f"{', '.join(evaluate.DEFAULT_ALGORITHMS)})")  # fmt: skip
+    parser.add_argument("--bound", action="store_true",
+                        help="add rmse_sf_bound: the least rmse_sf any algorithm could "
+                        "reach within the config's limits (a QP per drive, cue_bound)")  # fmt: skip
     parser.add_argument("--csv", metavar="OUT.csv", help="write every metric as CSV")
     parser.add_argument("--json", metavar="OUT.json", help="write every metric as JSON")
     parser.add_argument(
@@ -39,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
     jobs = evaluate.make_jobs(configs, drives, algorithms)
     t0 = time.perf_counter()
     rows = evaluate.run_jobs(jobs, workers=args.jobs or None)
+    if args.bound:
+        evaluate.add_bounds(rows, jobs, workers=args.jobs or None)
     elapsed = time.perf_counter() - t0
     print(evaluate.format_table(rows))
     print(f"{len(jobs)} jobs on {args.jobs or evaluate.default_workers()} workers in "
