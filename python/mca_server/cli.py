@@ -45,17 +45,38 @@ def _parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     return parser
 
 
+#: Commands that hold a zenoh session: run as the program, they end the process without
+#: interpreter finalization (``_exit_now``).
+EXIT_AT_ONCE = frozenset({"serve", "sim"})
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    as_program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser(argv).parse_args(argv)
     try:
         code: int = args._run(args)
     except McaError as exc:
         print(f"mca {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        code = 2
     except KeyboardInterrupt:
-        return 130
+        code = 130
+    if as_program and args.command in EXIT_AT_ONCE:
+        _exit_now(code)
     return code
+
+
+def _exit_now(code: int) -> None:
+    """End the process here, once the command has stopped everything (the server's log is
+    finished, its session closed). Zenoh's runtime threads may still drop Python objects while
+    the interpreter finalizes; CPython then ends such a thread with ``pthread_exit``, whose
+    forced unwind through Rust frames aborts the process ("FATAL: exception not rethrown",
+    exit -6; seen about once in ten test runs of the server)."""
+    import os
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":
