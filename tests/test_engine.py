@@ -96,11 +96,16 @@ def test_engine_runs_at_1khz_and_loses_nothing(table: str) -> None:
     assert states[0] == "engaging" and "parking" in states
     assert ticks[0, COL["state"]] == 1  # engaging from the first tick
 
-    # Timing, loosely (a shared 2-core machine): ticks are rarely more than 2 ms late.
+    # Timing, loosely (a shared 2-core VM): ticks are rarely more than 2 ms late. The VM
+    # itself stalls now and then for tens of ms (cyclictest sees it too, docs/service.md §6);
+    # one stall makes a run of late ticks while the grid catches up, so runs are counted.
     lateness_us = ticks[:, COL["lateness_us"]]
     assert np.percentile(lateness_us, 50) < 200.0
-    missed_limit = 0.01 if status["realtime"] == "applied" else 0.05
-    assert status["missed_ticks"] == int((lateness_us > 2000.0).sum()) <= missed_limit * n
+    late = lateness_us > 2000.0
+    assert status["missed_ticks"] == int(late.sum())
+    stalls = int(np.sum(np.diff(np.r_[0, late.astype(np.int64)]) == 1))
+    assert stalls <= (2 if status["realtime"] == "applied" else 5), lateness_us[late]
+    assert late.sum() <= 0.1 * n, lateness_us[late]
     assert status["max_lateness_us"] == pytest.approx(lateness_us.max(), abs=1e-3)
     assert status["realtime"] in ("applied", "failed")
 
