@@ -12,10 +12,9 @@ bound/washout ratio is out of reach for any algorithm on that platform.
 from __future__ import annotations
 
 import argparse
-import time
 
-from mca_server import config, cue_bound, scenarios
-from mca_server.evaluate import make_jobs, run_jobs
+from mca_server import config, scenarios
+from mca_server.evaluate import add_bounds, make_jobs, run_jobs
 
 
 def main() -> int:
@@ -25,17 +24,16 @@ def main() -> int:
     args = ap.parse_args()
     cfg = config.load(args.config) if args.config else config.default()
     drives = [(name, scenarios.drive(name)) for name in args.drives]
-    rows = run_jobs(make_jobs([("config", cfg)], drives, ["mpc", "washout"]))
+    jobs = make_jobs([("config", cfg)], drives, ["mpc", "washout"])
+    rows = run_jobs(jobs)
+    add_bounds(rows, jobs)
     rmse = {(str(r["drive"]), str(r["algorithm"])): float(str(r["rmse_sf"])) for r in rows}
+    bound = {str(r["drive"]): float(str(r["rmse_sf_bound"])) for r in rows}
     print(f"{'drive':20s} {'mpc':>7s} {'washout':>8s} {'bound':>7s} {'mpc/wo':>7s} "
-          f"{'bound/wo':>8s} {'solve_s':>7s}")  # fmt: skip
-    for name, drive in drives:
-        t0 = time.perf_counter()
-        bound = cue_bound.drive_bound(cfg, drive)["rmse_sf_bound"]
-        solve_s = time.perf_counter() - t0
-        mpc, wo = rmse[(name, "mpc")], rmse[(name, "washout")]
-        print(f"{name:20s} {mpc:7.3f} {wo:8.3f} {bound:7.3f} {mpc / wo:7.3f} "
-              f"{bound / wo:8.3f} {solve_s:7.1f}")  # fmt: skip
+          f"{'bound/wo':>8s}")  # fmt: skip
+    for name, _ in drives:
+        mpc, wo, b = rmse[(name, "mpc")], rmse[(name, "washout")], bound[name]
+        print(f"{name:20s} {mpc:7.3f} {wo:8.3f} {b:7.3f} {mpc / wo:7.3f} {b / wo:8.3f}")
     return 0
 
 

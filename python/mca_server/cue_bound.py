@@ -28,10 +28,11 @@ from dataclasses import dataclass
 import clarabel
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from mca_server.config import Config
 
-FloatArray = np.ndarray
+FloatArray = NDArray[np.float64]
 
 # (translation axis, its tilt axis, column of the vehicle input t,ax,ay,az,p,q,r)
 AXES = (("surge", "pitch", 1), ("sway", "roll", 2))

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +29,8 @@ from mca_server.config import Config
 from mca_server.errors import McaError
 
 FloatArray = NDArray[np.float64]
+T = TypeVar("T")
+R = TypeVar("R")
 ALGORITHMS = ("mpc", "washout", "implicit", "adaptive", "optimal")
 #: Default algorithms of ``mca evaluate`` (the implicit MPC is slow; ask for it).
 DEFAULT_ALGORITHMS = ("mpc", "washout", "adaptive", "optimal")
@@ -151,20 +154,25 @@ def prepare_tables(configs: Iterable[Config]) -> None:
         cached_table_path(cfg)
 
 
+def _pool_map(fn: Callable[[T], R], items: Sequence[T], workers: int | None) -> list[R]:
+    """``fn`` over ``items`` on ``workers`` processes (default: every core), in order."""
+    n = min(workers or default_workers(), len(items))
+    if n <= 1:
+        return [fn(x) for x in items]
+    with ProcessPoolExecutor(max_workers=n) as pool:
+        return list(pool.map(fn, items))
+
+
 def run_jobs(jobs: Sequence[Job], workers: int | None = None) -> list[dict[str, object]]:
     """Run ``jobs`` on ``workers`` processes (default: every core); rows in job order."""
     prepare_tables({j.config.hash: j.config for j in jobs}.values())
-    n = workers or default_workers()
-    if n <= 1 or len(jobs) <= 1:
-        return [run_job(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=min(n, len(jobs))) as pool:
-        return list(pool.map(run_job, jobs))
+    return _pool_map(run_job, jobs, workers)
 
 
-def _bound_of(pair: tuple[Config, FloatArray]) -> float:
+def _bound_of(job: Job) -> float:
     from mca_server.cue_bound import drive_bound
 
-    return drive_bound(*pair)["rmse_sf_bound"]
+    return drive_bound(job.config, job.drive)["rmse_sf_bound"]
 
 
 def add_bounds(
@@ -172,15 +180,8 @@ def add_bounds(
 ) -> None:
     """Add ``rmse_sf_bound`` (``mca_server.cue_bound``: no algorithm within the config's
     limits tracks better) to each row, one solve per (config, drive), on a process pool."""
-    keys = list({(j.config_label, j.drive_label): j for j in jobs}.items())
-    pairs = [(j.config, j.drive) for _, j in keys]
-    n = min(workers or default_workers(), len(pairs))
-    if n <= 1:
-        values = [_bound_of(p) for p in pairs]
-    else:
-        with ProcessPoolExecutor(max_workers=n) as pool:
-            values = list(pool.map(_bound_of, pairs))
-    bound = {k: v for (k, _), v in zip(keys, values, strict=True)}
+    first = {(j.config_label, j.drive_label): j for j in jobs}
+    bound = dict(zip(first, _pool_map(_bound_of, list(first.values()), workers), strict=True))
     for row, job in zip(rows, jobs, strict=True):
         row["rmse_sf_bound"] = bound[(job.config_label, job.drive_label)]
 
