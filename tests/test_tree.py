@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mca_server import config
+from mca_server import _core, config
 from mca_server.axis_table import INSIDE_TOL
 from mca_server.builder import build_axis
+from mca_server.errors import InputError
 from mca_server.mpqp import solve_mpqp
 from mca_server.problem import build_problem
 from mca_server.tree import build_tree, order_for_queries
@@ -171,3 +172,37 @@ def test_query_order_masks_the_facets_each_cell_implies():
     masks = dict(zip(order.leaf_regions.tolist(), order.leaf_facet_skip.tolist(), strict=True))
     cut = int(np.flatnonzero(order.facet_order[2] == 0)[0])
     assert masks[0] == 0b1111 and masks[2] == 0b1111 & ~(1 << cut)
+
+
+def test_the_rust_builder_rejects_malformed_input_by_name():
+    facets = np.array([[1.0, 0.0], [-1.0, 1.0]])
+    vertices = np.array([[-1.0], [0.0]])
+    kw = dict(
+        candidates=10,
+        seed=0,
+        max_depth=8,
+        min_split=2,
+        dup_limit=1.5,
+        big_node=64,
+        big_dup_limit=2.5,
+    )
+    ok = np.array([0, 2], dtype=np.uint32)
+    with pytest.raises(InputError, match="facet_offsets must rise from 0 to 2"):
+        _core.build_tree(facets, np.array([0, 3], dtype=np.uint32), vertices, ok, **kw)
+    with pytest.raises(InputError, match="finite"):
+        _core.build_tree(facets * np.nan, ok, vertices, ok, **kw)
+    with pytest.raises(InputError, match="columns"):
+        _core.build_tree(facets, ok, np.zeros((2, 3)), ok, **kw)
+    with pytest.raises(InputError, match="dup_limit"):
+        _core.build_tree(facets, ok, vertices, ok, **{**kw, "dup_limit": 0.9})
+    with pytest.raises(ValueError, match="no regions"):
+        build_tree([], [])
+
+
+def test_the_tree_is_seeded():
+    p = build_problem(config.default(), "yaw")
+    sol = solve_mpqp(p, progress=False)
+    facets, vertices = [r.facets for r in sol.regions], [r.vertices for r in sol.regions]
+    a, b = build_tree(facets, vertices, seed=3), build_tree(facets, vertices, seed=3)
+    assert np.array_equal(a.tree_hyperplanes, b.tree_hyperplanes)
+    assert np.array_equal(a.leaf_regions, b.leaf_regions)

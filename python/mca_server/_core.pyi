@@ -21,6 +21,7 @@ __all__ = [
     "Engine",
     "Table",
     "__version__",
+    "build_tree",
     "monotonic_ns",
 ]
 
@@ -36,6 +37,35 @@ TICK_COLUMNS: tuple[str, ...]
 
 def monotonic_ns() -> int:
     """``CLOCK_MONOTONIC`` in ns, the clock of ``time.monotonic_ns()`` on Linux."""
+
+def build_tree(
+    facets: NDArray[np.float64],
+    facet_offsets: NDArray[np.uint32],
+    vertices: NDArray[np.float64],
+    vertex_offsets: NDArray[np.uint32],
+    *,
+    candidates: int,
+    seed: int,
+    max_depth: int,
+    min_split: int,
+    dup_limit: float,
+    big_node: int,
+    big_dup_limit: float,
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.int32],
+    NDArray[np.uint32],
+    NDArray[np.uint32],
+    NDArray[np.uint32],
+]:
+    """The point-location tree of regions (``mca_core::tree_build``; offline, GIL released).
+
+    ``facets`` stacks every region's rows ``[a, c]`` (``a·θ ≤ c``), region r owning rows
+    ``facet_offsets[r]:facet_offsets[r+1]``; ``vertices`` (``[V, n]``) and
+    ``vertex_offsets`` likewise (a region without vertices is listed on both sides of
+    every split). Returns ``(tree_hyperplanes [n_nodes, n+1], tree_children [n_nodes, 2],
+    leaf_offsets, leaf_regions, leaf_depths)``; seeded, the same on every machine.
+    Malformed input raises ``InputError``."""
 
 @final
 class Table:

@@ -251,15 +251,38 @@ fn report_axis(ax: &AxisTable, points: &[f64], synthetic: bool) {
             continue;
         }
         let at = |i: usize| &subset[(i % k) * n..(i % k + 1) * n];
-        let tests = (0..k)
-            .map(|i| f64::from(ax.locate(at(i)).tests))
-            .sum::<f64>()
-            / k as f64;
-        let each = stats(time_each(10 * k, |i| {
+        let tests = stats((0..k).map(|i| f64::from(ax.locate(at(i)).tests)).collect());
+        let ns = time_each(10 * k, |i| {
             black_box(ax.evaluate_into(black_box(at(i)), &mut u));
-        }));
-        println!("  {what} θ only ({k} points): hyperplane tests per query mean {tests:.2}");
-        print_stats(&format!("{what}: tree locate+law, ns/call"), &each);
+        });
+        // Each point's fastest of its 10 calls (one per pass over all k points, so its
+        // data is as cold each time): what the call costs when the process is not
+        // interrupted, per point; its tail is the work's, not the machine's.
+        let per_point = (0..k)
+            .map(|i| (0..10).map(|p| ns[p * k + i]).fold(f64::INFINITY, f64::min))
+            .collect();
+        println!(
+            "  {what} θ only ({k} points): hyperplane tests per query mean {:.2} p50 {} p99 {} p99.9 {} max {}",
+            tests.mean, tests.p50, tests.p99, tests.p999, tests.max
+        );
+        print_stats(&format!("{what}: tree locate+law, ns/call"), &stats(ns));
+        print_stats(&format!("{what}: per point, best of 10"), &stats(per_point));
+        // Each point's fastest of 5 calls after 3 untimed ones in a row: its data cached and
+        // its branches learnt. Against the line above: what the cold path costs.
+        let hot: Vec<f64> = (0..k)
+            .map(|i| {
+                for _ in 0..3 {
+                    black_box(ax.evaluate_into(black_box(at(i)), &mut u));
+                }
+                let once = |u: &mut Vec<f64>| {
+                    let t0 = Instant::now();
+                    black_box(ax.evaluate_into(black_box(at(i)), u));
+                    t0.elapsed().as_nanos() as f64
+                };
+                (0..5).map(|_| once(&mut u)).fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        print_stats(&format!("{what}: per point, hot"), &stats(hot));
     }
     let walk = random_walk(ax, count, 0x3A1C);
     let step = |i: usize| &walk[(i % count) * n..(i % count + 1) * n];

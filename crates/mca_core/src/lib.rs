@@ -16,6 +16,7 @@
 //! | `supervisor.rs` | idle / engaging / running / parking / fault |
 //! | `cueing.rs` | one tick of all axes |
 //! | `engine.rs` | the real-time tick thread |
+//! | `tree_build.rs` | offline: the point-location tree the builder stores |
 
 pub mod braking;
 pub mod config;
@@ -28,6 +29,7 @@ pub mod sample;
 pub mod saturation;
 pub mod supervisor;
 pub mod table;
+pub mod tree_build;
 pub mod washout;
 
 pub use error::CoreError;
