@@ -95,9 +95,11 @@ fn synth_axis(name: &str, lo: &[f64], hi: &[f64], law: &[f64]) -> AxisTable {
         box_facets_from: Vec::new(),
         leaf_facet_skip: Vec::new(),
         leaf_entries: Vec::new(),
+        region_first_rows: Vec::new(),
     };
     axis.box_facets_from = axis.trailing_box_facets();
     axis.leaf_entries = axis.candidates();
+    axis.region_first_rows = axis.first_rows();
     axis
 }
 

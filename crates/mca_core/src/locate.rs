@@ -271,6 +271,8 @@ impl AxisTable {
     /// 1. Containment: each candidate is tested until its first facet with `a·θ − c >
     ///    INSIDE_TOL`; the first candidate with none contains θ. Its position (facet index
     ///    and running worst violation) is kept for the first [`RESUME_SLOTS`] candidates.
+    ///    For θ in the box a candidate's row 0 is read from `region_first_rows` (the same
+    ///    numbers, a compact per-region copy that stays in cache).
     /// 2. Only if no candidate contains θ (θ outside the feasible set): the fallback. Each
     ///    kept candidate resumes where pass 1 stopped; a candidate is abandoned as soon as
     ///    its running worst violation reaches the best fallback found so far (it can then
@@ -298,12 +300,27 @@ impl AxisTable {
             if i < RESUME_SLOTS {
                 let mut worst = f64::NEG_INFINITY; // a region without facets contains everything
                 let mut next = facets.len();
-                for (j, row) in facets.tested() {
+                let mut from = 0;
+                // Row 0 (the one that most often rejects a query) from the regions' compact
+                // copy when it is tested: 48 B per region, it stays cached.
+                if in_box && c.skip & 1 == 0 && facets.len() > 0 {
+                    let w = self.n_theta + 1;
+                    let row = &self.region_first_rows[r as usize * w..(r as usize + 1) * w];
+                    *tests += 1;
+                    let violation = t.dot(row) - row[self.n_theta];
+                    worst = violation;
+                    from = 1;
+                    if violation > INSIDE_TOL {
+                        resume[i] = (1, worst);
+                        continue;
+                    }
+                }
+                for (j, row) in facets.starting_at(from).tested() {
                     *tests += 1;
                     let violation = t.dot(row) - row[self.n_theta];
                     worst = worst.max(violation);
                     if violation > INSIDE_TOL {
-                        next = j + 1;
+                        next = from + j + 1;
                         break;
                     }
                 }

@@ -107,6 +107,9 @@ pub struct AxisTable {
     pub(crate) leaf_facet_skip: Vec<u64>,
     /// Per `leaf_regions` entry, the candidate as the scan reads it (derived at load).
     pub(crate) leaf_entries: Vec<crate::locate::Candidate>,
+    /// Per region, its facet row 0 (zeros without facets): a compact copy (48 B per region
+    /// for n = 5) that the scan reads first, so it stays cached (derived at load).
+    pub(crate) region_first_rows: Vec<f64>,
 }
 
 /// The axis's parametric QP `min ½zᵀHz + (Fθ+f)ᵀz  s.t.  Az ≤ b + Sθ` (row-major slices).
@@ -328,6 +331,7 @@ impl AxisTable {
             box_facets_from: Vec::new(),
             leaf_facet_skip: reader.optional_u64s("leaf_facet_skip")?,
             leaf_entries: Vec::new(),
+            region_first_rows: Vec::new(),
             name: meta.name.clone(),
             model: meta.model.clone(),
             tracked: meta.tracked.clone(),
@@ -358,6 +362,7 @@ impl AxisTable {
         axis.max_tests = max_tests;
         axis.box_facets_from = axis.trailing_box_facets();
         axis.leaf_entries = axis.candidates();
+        axis.region_first_rows = axis.first_rows();
         Ok(axis)
     }
 
@@ -613,6 +618,19 @@ impl AxisTable {
                 from as u32
             })
             .collect()
+    }
+
+    /// Facet row 0 of every region (zeros for a region without facets).
+    pub(crate) fn first_rows(&self) -> Vec<f64> {
+        let w = self.n_theta + 1;
+        let mut out = vec![0.0; self.n_regions() * w];
+        for (r, row) in out.chunks_exact_mut(w).enumerate() {
+            let k = self.region_facet_offsets[r] as usize;
+            if self.region_facet_offsets[r + 1] as usize > k {
+                row.copy_from_slice(&self.facets[k * w..(k + 1) * w]);
+            }
+        }
+        out
     }
 
     /// The scan's view of every `leaf_regions` entry. Requires checked arrays and
