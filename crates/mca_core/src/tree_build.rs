@@ -95,17 +95,10 @@ fn check(x: &TreeInput<'_>, p: &TreeParams) -> Result<(), CoreError> {
             n + 1
         ));
     }
-    let offsets = |name: &str, o: &[u32], rows: usize| -> Result<(), CoreError> {
-        let ok = o.first() == Some(&0)
+    let rises = |o: &[u32], rows: usize| {
+        o.first() == Some(&0)
             && o.last().map(|&l| l as usize) == Some(rows)
-            && o.windows(2).all(|w| w[0] <= w[1]);
-        if ok {
-            Ok(())
-        } else {
-            Err(CoreError::InvalidRequest(format!(
-                "build_tree: {name} must rise from 0 to {rows} (the rows given)"
-            )))
-        }
+            && o.windows(2).all(|w| w[0] <= w[1])
     };
     if x.facet_offsets.len() < 2 {
         return bad("no regions".into());
@@ -117,8 +110,16 @@ fn check(x: &TreeInput<'_>, p: &TreeParams) -> Result<(), CoreError> {
             x.facet_offsets.len()
         ));
     }
-    offsets("facet_offsets", x.facet_offsets, x.facets.len() / (n + 1))?;
-    offsets("vertex_offsets", x.vertex_offsets, x.vertices.len() / n)?;
+    for (name, o, rows) in [
+        ("facet_offsets", x.facet_offsets, x.facets.len() / (n + 1)),
+        ("vertex_offsets", x.vertex_offsets, x.vertices.len() / n),
+    ] {
+        if !rises(o, rows) {
+            return bad(format!(
+                "{name} must rise from 0 to {rows} (the rows given)"
+            ));
+        }
+    }
     if !x.facets.iter().chain(x.vertices).all(|v| v.is_finite()) {
         return bad("facets and vertices must be finite".into());
     }
@@ -183,17 +184,18 @@ impl<'a> Builder<'a> {
             let out = &mut score_vertices[r * n * SCORE_VERTICES..(r + 1) * n * SCORE_VERTICES];
             for d in 0..SCORE_VERTICES / 2 {
                 let dir = &dirs[d * n..(d + 1) * n];
-                let proj = |v: &[f64]| dot(dir, v);
-                let (mut lo, mut hi) = (0, 0);
+                // the first vertex of least and of greatest projection on `dir`
+                let (mut lo, mut hi) = ((f64::INFINITY, 0), (f64::NEG_INFINITY, 0));
                 for (i, v) in verts.chunks_exact(n).enumerate() {
-                    if proj(v) < proj(&verts[lo * n..(lo + 1) * n]) {
-                        lo = i;
+                    let p = dot(dir, v);
+                    if p < lo.0 {
+                        lo = (p, i);
                     }
-                    if proj(v) > proj(&verts[hi * n..(hi + 1) * n]) {
-                        hi = i;
+                    if p > hi.0 {
+                        hi = (p, i);
                     }
                 }
-                for (slot, pick) in [(d, lo), (d + SCORE_VERTICES / 2, hi)] {
+                for (slot, (_, pick)) in [(d, lo), (d + SCORE_VERTICES / 2, hi)] {
                     for i in 0..n {
                         out[i * SCORE_VERTICES + slot] = verts[pick * n + i];
                     }
