@@ -159,7 +159,7 @@ def test_query_order_masks_the_facets_each_cell_implies():
     tree = build_tree(facets, vertices, min_split=2)
     assert tree.n_nodes == 1
     lo, hi = np.zeros(2), np.ones(2)
-    order = order_for_queries(tree, facets, lo, hi, samples=2000, seed=3)
+    order = order_for_queries(tree, facets, lo, hi, samples=2000, mask_samples=2000, seed=3)
     assert sorted(order.leaf_regions.tolist()) == sorted(tree.leaf_regions.tolist())
     assert order.leaf_facet_skip.tolist() == [0b1111, 0b1111]
     for k in order.facet_order:
@@ -168,10 +168,50 @@ def test_query_order_masks_the_facets_each_cell_implies():
     quarter = np.array([[1.0, 0.0, 0.25], [-1.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, -1.0, 0.0]])
     tree.leaf_regions = np.array([0, 2, 1], dtype=np.uint32)
     tree.leaf_offsets = np.array([0, 2, 3], dtype=np.uint32)
-    order = order_for_queries(tree, [*facets, quarter], lo, hi, samples=2000, seed=3)
+    order = order_for_queries(
+        tree, [*facets, quarter], lo, hi, samples=2000, mask_samples=2000, seed=3
+    )
     masks = dict(zip(order.leaf_regions.tolist(), order.leaf_facet_skip.tolist(), strict=True))
     cut = int(np.flatnonzero(order.facet_order[2] == 0)[0])
     assert masks[0] == 0b1111 and masks[2] == 0b1111 & ~(1 << cut)
+
+
+def test_each_leaf_lists_first_the_candidate_holding_most_queries():
+    """One leaf listing a thin strip (x ≤ 0.1) before the rest of the square: the rest holds
+    ~90 % of the samples and comes first; the counts are those of the samples, the same on
+    any number of threads; the cut x = 0.1 then rejects the samples that reach the strip."""
+    strip = np.array([[1.0, 0.0, 0.1], [-1.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, -1.0, 0.0]])
+    rest = np.array([[-1.0, 0.0, -0.1], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, -1.0, 0.0]])
+    stacked = np.vstack([strip, rest])
+    offsets = np.array([0, 4, 8], dtype=np.uint32)
+    lo, hi = np.zeros(2), np.ones(2)
+    args = (
+        stacked,
+        offsets,
+        lo,
+        hi,
+        np.zeros((0, 3)),
+        np.zeros((0, 2), dtype=np.int32),
+        np.array([0, 2], dtype=np.uint32),
+        np.array([0, 1], dtype=np.uint32),
+    )
+    regions, hits, rejects = _core.order_candidates(*args, samples=20_000, seed=1, threads=1)
+    assert regions.tolist() == [1, 0]
+    assert hits.sum() == 20_000 and abs(hits[1] / 20_000 - 0.1) < 0.01
+    # in the new order `rest` is scanned first: its x ≥ 0.1 rejects what the strip holds
+    assert rejects.tolist() == [0, 0, 0, 0, hits[1], 0, 0, 0]
+    again = _core.order_candidates(*args, samples=20_000, seed=1, threads=3)
+    assert all(np.array_equal(a, b) for a, b in zip(again, (regions, hits, rejects), strict=True))
+    with pytest.raises(InputError, match="leaf region 5"):
+        _core.order_candidates(
+            *args[:7], np.array([0, 5], dtype=np.uint32), samples=10, seed=1, threads=1
+        )
+    with pytest.raises(InputError, match="samples 4294967296"):
+        _core.order_candidates(*args, samples=2**32, seed=1, threads=1)
+    with pytest.raises(InputError, match="columns"):
+        _core.order_candidates(
+            stacked, offsets, lo, hi, np.zeros((1, 2)), *args[5:], samples=10, seed=1, threads=1
+        )
 
 
 def test_the_rust_builder_rejects_malformed_input_by_name():

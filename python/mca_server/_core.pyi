@@ -23,6 +23,7 @@ __all__ = [
     "__version__",
     "build_tree",
     "monotonic_ns",
+    "order_candidates",
 ]
 
 __version__: str
@@ -66,6 +67,30 @@ def build_tree(
     every split). Returns ``(tree_hyperplanes [n_nodes, n+1], tree_children [n_nodes, 2],
     leaf_offsets, leaf_regions, leaf_depths)``; seeded, the same on every machine.
     Malformed input raises ``InputError``."""
+
+def order_candidates(
+    facets: NDArray[np.float64],
+    facet_offsets: NDArray[np.uint32],
+    theta_min: NDArray[np.float64],
+    theta_max: NDArray[np.float64],
+    tree_hyperplanes: NDArray[np.float64],
+    tree_children: NDArray[np.int32],
+    leaf_offsets: NDArray[np.uint32],
+    leaf_regions: NDArray[np.uint32],
+    *,
+    samples: int,
+    seed: int,
+    threads: int,
+) -> tuple[NDArray[np.uint32], NDArray[np.uint64], NDArray[np.uint64]]:
+    """Each leaf's candidates sorted by the samples they hold first (``mca_core::tree_order``;
+    offline, GIL released).
+
+    ``samples`` seeded θ uniform in ``[theta_min, theta_max]`` descend the tree (left iff
+    ``h·θ ≤ c``) and scan their leaf's candidates in the given order; the first containing
+    θ (every ``a·θ − c ≤ 1e-9``) gets a hit, and every facet that rejects θ in a candidate
+    before it counts one. Returns ``(leaf_regions, hits per new entry, rejects per facet
+    row)``, each leaf sorted by hits, most first (stable). The same for any ``threads``
+    and on every machine. Malformed input raises ``InputError``."""
 
 @final
 class Table:

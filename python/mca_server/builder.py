@@ -31,8 +31,8 @@ def build_axis(
 
     ``verify_workers`` > 1 uses other processes (forked: call it from a process without
     threads): a helper computes region facets during the mp-QP, and the verification's
-    Clarabel solves run in the background while the tree is built. The regions, laws and
-    tree are the same for any value."""
+    Clarabel solves run in the background while the tree is built; the candidate order is
+    counted on as many threads. The regions, laws and tree are the same for any value."""
     t0 = time.perf_counter()
     p = build_problem(cfg, axis)
     # progress bar when asked for, or automatically when stderr is a terminal
@@ -53,7 +53,12 @@ def build_axis(
     tree = build_tree([r.facets for r in regions], [r.vertices for r in regions], seed=seed)
     # candidates and facets in the order that makes typical queries cheapest
     order = order_for_queries(
-        tree, [r.facets for r in regions], p.theta_min, p.theta_max, seed=seed
+        tree,
+        [r.facets for r in regions],
+        p.theta_min,
+        p.theta_max,
+        seed=seed,
+        threads=max(1, verify_workers),
     )
     facets = [r.facets[k] for r, k in zip(regions, order.facet_order, strict=True)]
     t_tree = time.perf_counter() - t1

@@ -112,6 +112,10 @@ def _offsets(counts: NDArray[np.int64]) -> NDArray[np.uint32]:
     return np.concatenate([[0], np.cumsum(counts)]).astype(np.uint32)
 
 
+ORDER_SAMPLES = 2_000_000  # seeded points that order each leaf's candidates
+MASK_SAMPLES = 200_000  # seeded points whose leaves get cell masks (and check them)
+
+
 @dataclass
 class QueryOrder:
     """Orders that make typical queries cheap; neither changes any answer."""
@@ -127,57 +131,55 @@ def order_for_queries(
     theta_min: F64,
     theta_max: F64,
     *,
-    samples: int = 200_000,
+    samples: int = ORDER_SAMPLES,
+    mask_samples: int = MASK_SAMPLES,
     seed: int = 0,
+    threads: int = 1,
 ) -> QueryOrder:
     """Orders and masks that make typical queries cheap, from seeded θ uniform in the box.
 
     The online scan (``mca_core::locate``, two passes) stops testing a candidate at its first
     violated facet and stops the leaf at the first candidate containing θ. So: each leaf
-    lists the candidate that most often holds θ first; each leaf candidate gets the mask of
-    its facets implied by the leaf's cell (``cell_implied``: never tested there for θ in the
-    box); each region lists first the facets that its busiest leaf must test, the one that
-    most often rejects a query first, then those that leaf skips, then its box facets
+    lists the candidate that most often holds θ first (``_core.order_candidates``, from
+    ``samples`` points: enough that a leaf holding 1/30 000 of the box gets a few dozen);
+    each leaf candidate gets the mask of its facets implied by the leaf's cell
+    (``cell_implied``, on ``mask_samples`` points: never tested there for θ in the box);
+    each region lists first the facets that its busiest leaf must test, the one that most
+    often rejects a query first, then those that leaf skips, then its box facets
     (``box_implied``; skipped for θ in the box): the rows a query reads are then contiguous.
     None of this changes an answer: the answer is the first containing candidate in stored
     order, and a point on a facet shared by two candidates gets either law (the law is
     continuous). The fallback's ties are broken by the new order (docs/table-format.md)."""
     n = theta_min.shape[0]
+    counts = [f.shape[0] for f in facets]
+    stacked = np.ascontiguousarray(np.vstack(facets) if facets else np.zeros((0, n + 1)))
+    leaf_regions, hits, rejects_all = _core.order_candidates(
+        stacked,
+        _offsets(np.array(counts, dtype=np.int64)),
+        np.ascontiguousarray(theta_min, dtype=np.float64),
+        np.ascontiguousarray(theta_max, dtype=np.float64),
+        np.ascontiguousarray(tree.tree_hyperplanes, dtype=np.float64).reshape(-1, n + 1),
+        np.ascontiguousarray(tree.tree_children, dtype=np.int32).reshape(-1, 2),
+        np.ascontiguousarray(tree.leaf_offsets, dtype=np.uint32),
+        np.ascontiguousarray(tree.leaf_regions, dtype=np.uint32),
+        samples=samples,
+        seed=seed,
+        threads=threads,
+    )
+    rejects = np.split(rejects_all, np.cumsum(counts)[:-1])
+    busiest = _busiest_entries(leaf_regions, hits, len(facets))
     rng = np.random.default_rng(seed)
-    pts = rng.uniform(theta_min, theta_max, size=(samples, n))
+    pts = rng.uniform(theta_min, theta_max, size=(mask_samples, n))
     leaf = _leaf_of_many(tree, pts)
     by_leaf = np.argsort(leaf, kind="stable")
     bounds = np.searchsorted(leaf[by_leaf], np.arange(tree.n_leaves + 1))
-    offsets = tree.leaf_offsets.astype(np.int64)
-    leaf_regions = tree.leaf_regions.copy()
-    rejects = [np.zeros(f.shape[0]) for f in facets]
-    busiest = np.full(len(facets), -1, dtype=np.int64)  # leaf_regions entry of most hits
-    busiest_hits = np.zeros(len(facets), dtype=np.int64)
-    for j in np.flatnonzero(np.diff(bounds)):  # the leaves holding a sample
-        lo = offsets[j]
-        cands = tree.leaf_regions[lo : offsets[j + 1]]
-        left = pts[by_leaf[bounds[j] : bounds[j + 1]]]
-        hits = np.zeros(cands.shape[0], dtype=np.int64)
-        for k, r in enumerate(cands):
-            if left.shape[0] == 0:
-                break
-            rows = facets[int(r)]
-            violated = left @ rows[:, :n].T - rows[:, n] > INSIDE_TOL
-            outside = violated.any(axis=1)
-            hits[k] = int((~outside).sum())
-            rejects[int(r)] += violated[outside].sum(axis=0)
-            left = left[outside]
-        order = np.argsort(-hits, kind="stable")
-        leaf_regions[lo : offsets[j + 1]] = cands[order]
-        for k, h in zip(order, hits[order], strict=True):
-            if h > busiest_hits[cands[k]]:
-                busiest_hits[cands[k]], busiest[cands[k]] = h, lo + np.flatnonzero(order == k)[0]
     implied = cell_implied(tree, leaf_regions, facets, theta_min, theta_max, pts[by_leaf], bounds)
     facet_order = []
     for r, f in enumerate(facets):
         in_busiest = implied.get(int(busiest[r]), np.zeros(f.shape[0], dtype=bool))
+        most_first = -rejects[r].astype(np.int64)
         facet_order.append(
-            np.lexsort((-rejects[r], in_busiest, box_implied(f, theta_min, theta_max)))
+            np.lexsort((most_first, in_busiest, box_implied(f, theta_min, theta_max)))
         )
     skip = np.zeros(leaf_regions.shape[0], dtype=np.uint64)
     for k, mask in implied.items():
@@ -186,6 +188,22 @@ def order_for_queries(
         if positions.size:
             skip[k] = np.bitwise_or.reduce(np.left_shift(np.uint64(1), positions))
     return QueryOrder(np.ascontiguousarray(leaf_regions), facet_order, skip)
+
+
+def _busiest_entries(
+    leaf_regions: NDArray[np.uint32], hits: NDArray[np.uint64], n_regions: int
+) -> NDArray[np.int64]:
+    """Per region, the ``leaf_regions`` entry that holds the most samples (the first such;
+    −1 for a region that holds none)."""
+    busiest = np.full(n_regions, -1, dtype=np.int64)
+    held = np.flatnonzero(hits > 0)
+    # entries by region, most hits first, then by position: the first of each region wins
+    order = held[np.lexsort((held, -hits[held].astype(np.int64), leaf_regions[held]))]
+    regions = leaf_regions[order]
+    first = np.ones(order.shape[0], dtype=bool)
+    first[1:] = regions[1:] != regions[:-1]
+    busiest[regions[first]] = order[first]
+    return busiest
 
 
 SKIP_MARGIN = 1e-10  # a facet is implied by a cell if its value at every cell vertex is ≤ this

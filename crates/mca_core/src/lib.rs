@@ -17,6 +17,7 @@
 //! | `cueing.rs` | one tick of all axes |
 //! | `engine.rs` | the real-time tick thread |
 //! | `tree_build.rs` | offline: the point-location tree the builder stores |
+//! | `tree_order.rs` | offline: each leaf's candidates in the order queries need them |
 
 pub mod braking;
 pub mod config;
@@ -27,9 +28,11 @@ pub mod locate;
 pub mod platform;
 pub mod sample;
 pub mod saturation;
+mod splitmix;
 pub mod supervisor;
 pub mod table;
 pub mod tree_build;
+pub mod tree_order;
 pub mod washout;
 
 pub use error::CoreError;

@@ -17,6 +17,7 @@
 //! regions are slivers that every hyperplane crosses, and a deeper tree is worth the copies);
 //! nodes of fewer than `min_split` regions, and nodes at `max_depth`, are leaves.
 
+use crate::splitmix::SplitMix64;
 use crate::CoreError;
 
 /// Vertices per region used to score candidate hyperplanes (the extremes along half as
@@ -406,29 +407,6 @@ fn to_u32(k: usize) -> Result<u32, CoreError> {
 
 fn too_big() -> CoreError {
     CoreError::InvalidRequest("build_tree: the tree outgrew 32-bit indices".into())
-}
-
-/// SplitMix64 (Steele, Lea, Flood 2014): small, seeded, the same on every machine.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1) with 53 random bits.
-    fn uniform(&mut self) -> f64 {
-        (self.next() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Uniform integer in [0, bound) (multiply-shift; the bias, < bound / 2^64, is harmless).
-    fn below(&mut self, bound: usize) -> usize {
-        ((u128::from(self.next()) * bound as u128) >> 64) as usize
-    }
 }
 
 #[cfg(test)]

@@ -29,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TICK_COLUMNS", PyTuple::new(m.py(), rows::TICK_COLUMNS)?)?;
     m.add_function(wrap_pyfunction!(monotonic_ns, m)?)?;
     m.add_function(wrap_pyfunction!(tree::build_tree, m)?)?;
+    m.add_function(wrap_pyfunction!(tree::order_candidates, m)?)?;
     m.add_class::<table::PyTable>()?;
     m.add_class::<cueing::PyCueing>()?;
     m.add_class::<engine::PyEngine>()?;

@@ -1,6 +1,8 @@
-//! `_core.build_tree`: the offline tree builder of `mca_core::tree_build`, GIL released.
+//! `_core.build_tree` and `_core.order_candidates`: the offline tree builder of
+//! `mca_core::tree_build` and the candidate order of `mca_core::tree_order`, GIL released.
 
 use mca_core::tree_build::{build_tree as build, TreeInput, TreeParams};
+use mca_core::tree_order::{order_candidates as order, OrderInput};
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
@@ -23,7 +25,7 @@ fn contiguous<'a, T: numpy::Element>(
     a: &'a numpy::PyReadonlyArray<'_, T, impl numpy::ndarray::Dimension>,
 ) -> PyResult<&'a [T]> {
     a.as_slice()
-        .map_err(|_| input(format!("build_tree: {name} must be a C-contiguous array")))
+        .map_err(|_| input(format!("{name} must be a C-contiguous array")))
 }
 
 /// Build the point-location tree of regions given as stacked facet rows and vertices.
@@ -54,10 +56,10 @@ pub fn build_tree<'py>(
     }
     let x = TreeInput {
         n_theta: width - 1,
-        facets: contiguous("facets", &facets)?,
-        facet_offsets: contiguous("facet_offsets", &facet_offsets)?,
-        vertices: contiguous("vertices", &vertices)?,
-        vertex_offsets: contiguous("vertex_offsets", &vertex_offsets)?,
+        facets: contiguous("build_tree: facets", &facets)?,
+        facet_offsets: contiguous("build_tree: facet_offsets", &facet_offsets)?,
+        vertices: contiguous("build_tree: vertices", &vertices)?,
+        vertex_offsets: contiguous("build_tree: vertex_offsets", &vertex_offsets)?,
     };
     let p = TreeParams {
         candidates,
@@ -78,5 +80,65 @@ pub fn build_tree<'py>(
         PyArray1::from_vec(py, tree.leaf_offsets),
         PyArray1::from_vec(py, tree.leaf_regions),
         PyArray1::from_vec(py, tree.leaf_depths),
+    ))
+}
+
+/// `(leaf_regions, hits per entry, rejects per facet row)` as numpy arrays.
+type OrderArrays<'py> = (
+    Bound<'py, PyArray1<u32>>,
+    Bound<'py, PyArray1<u64>>,
+    Bound<'py, PyArray1<u64>>,
+);
+
+/// Each leaf's candidates sorted by the seeded uniform samples they hold first, with the
+/// counts: `(leaf_regions, hits per entry, rejects per facet row)`.
+#[pyfunction]
+#[pyo3(signature = (facets, facet_offsets, theta_min, theta_max, tree_hyperplanes,
+    tree_children, leaf_offsets, leaf_regions, *, samples, seed, threads))]
+#[allow(clippy::too_many_arguments)] // reason: mirrors the arrays of a table
+pub fn order_candidates<'py>(
+    py: Python<'py>,
+    facets: PyReadonlyArray2<'py, f64>,
+    facet_offsets: PyReadonlyArray1<'py, u32>,
+    theta_min: PyReadonlyArray1<'py, f64>,
+    theta_max: PyReadonlyArray1<'py, f64>,
+    tree_hyperplanes: PyReadonlyArray2<'py, f64>,
+    tree_children: PyReadonlyArray2<'py, i32>,
+    leaf_offsets: PyReadonlyArray1<'py, u32>,
+    leaf_regions: PyReadonlyArray1<'py, u32>,
+    samples: u64,
+    seed: u64,
+    threads: usize,
+) -> PyResult<OrderArrays<'py>> {
+    let width = facets.shape()[1];
+    if width < 2 || tree_hyperplanes.shape()[1] != width || tree_children.shape()[1] != 2 {
+        return Err(input(format!(
+            "order_candidates: facets have {width} columns, tree_hyperplanes {}, \
+             tree_children {}: need n + 1, n + 1 and 2, n >= 1",
+            tree_hyperplanes.shape()[1],
+            tree_children.shape()[1]
+        )));
+    }
+    let what = |name: &str| format!("order_candidates: {name}");
+    let x = OrderInput {
+        n_theta: width - 1,
+        facets: contiguous(&what("facets"), &facets)?,
+        facet_offsets: contiguous(&what("facet_offsets"), &facet_offsets)?,
+        theta_min: contiguous(&what("theta_min"), &theta_min)?,
+        theta_max: contiguous(&what("theta_max"), &theta_max)?,
+        hyperplanes: contiguous(&what("tree_hyperplanes"), &tree_hyperplanes)?,
+        children: contiguous(&what("tree_children"), &tree_children)?,
+        leaf_offsets: contiguous(&what("leaf_offsets"), &leaf_offsets)?,
+        leaf_regions: contiguous(&what("leaf_regions"), &leaf_regions)?,
+    };
+    let samples = u32::try_from(samples)
+        .map_err(|_| input(format!("order_candidates: samples {samples} > 2^32 - 1")))?;
+    let o = py
+        .detach(|| order(&x, samples, seed, threads))
+        .map_err(|e| input(e.to_string()))?;
+    Ok((
+        PyArray1::from_vec(py, o.leaf_regions),
+        PyArray1::from_vec(py, o.hits),
+        PyArray1::from_vec(py, o.rejects),
     ))
 }
