@@ -83,23 +83,23 @@ fn synth_axis(name: &str, lo: &[f64], hi: &[f64], law: &[f64]) -> AxisTable {
         a: Vec::new(),
         b: Vec::new(),
         s: Vec::new(),
-        region_facet_offsets,
-        facets,
-        laws,
-        region_active_offsets: vec![0, 0, 0],
-        active: Vec::new(),
-        tree_hyperplanes: split,
-        tree_children: vec![-1, -2],
-        leaf_offsets: vec![0, 1, 2],
-        leaf_regions: vec![0, 1],
-        box_facets_from: Vec::new(),
-        leaf_facet_skip: Vec::new(),
-        leaf_entries: Vec::new(),
-        region_first_rows: Vec::new(),
+        region_facet_offsets: region_facet_offsets.into(),
+        facets: facets.into(),
+        laws: laws.into(),
+        region_active_offsets: [0, 0, 0].into(),
+        active: [].into(),
+        tree_hyperplanes: split.into(),
+        tree_children: [-1, -2].into(),
+        leaf_offsets: [0, 1, 2].into(),
+        leaf_regions: [0, 1].into(),
+        box_facets_from: [].into(),
+        leaf_facet_skip: [].into(),
+        leaf_entries: [].into(),
+        region_first_rows: [].into(),
     };
-    axis.box_facets_from = axis.trailing_box_facets();
-    axis.leaf_entries = axis.candidates();
-    axis.region_first_rows = axis.first_rows();
+    axis.box_facets_from = axis.trailing_box_facets().into();
+    axis.leaf_entries = axis.candidates().into();
+    axis.region_first_rows = axis.first_rows().into();
     axis
 }
 

@@ -7,6 +7,7 @@
 //! Loading allocates; nothing after it does.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use serde_json::Value;
 
@@ -89,27 +90,27 @@ pub struct AxisTable {
     pub(crate) a: Vec<f64>,
     pub(crate) b: Vec<f64>,
     pub(crate) s: Vec<f64>,
-    pub(crate) region_facet_offsets: Vec<u32>,
-    pub(crate) facets: Vec<f64>,
-    pub(crate) laws: Vec<f64>,
-    pub(crate) region_active_offsets: Vec<u32>,
-    pub(crate) active: Vec<u32>,
-    pub(crate) tree_hyperplanes: Vec<f64>,
-    pub(crate) tree_children: Vec<i32>,
-    pub(crate) leaf_offsets: Vec<u32>,
-    pub(crate) leaf_regions: Vec<u32>,
+    pub(crate) region_facet_offsets: Arc<[u32]>,
+    pub(crate) facets: Arc<[f64]>,
+    pub(crate) laws: Arc<[f64]>,
+    pub(crate) region_active_offsets: Arc<[u32]>,
+    pub(crate) active: Arc<[u32]>,
+    pub(crate) tree_hyperplanes: Arc<[f64]>,
+    pub(crate) tree_children: Arc<[i32]>,
+    pub(crate) leaf_offsets: Arc<[u32]>,
+    pub(crate) leaf_regions: Arc<[u32]>,
     /// Per region, where its trailing run of box facets starts (absolute facet index, between
     /// its two `region_facet_offsets`): facets a θ inside the box satisfies exactly, so
     /// `locate` need not test them for such θ. Derived at load, not stored in the file.
-    pub(crate) box_facets_from: Vec<u32>,
+    pub(crate) box_facets_from: Arc<[u32]>,
     /// Per `leaf_regions` entry (or empty): bit j set = facet j of that candidate holds on
     /// the whole cell of the leaf, so it need not be tested for θ in the box (format 1.1).
-    pub(crate) leaf_facet_skip: Vec<u64>,
+    pub(crate) leaf_facet_skip: Arc<[u64]>,
     /// Per `leaf_regions` entry, the candidate as the scan reads it (derived at load).
-    pub(crate) leaf_entries: Vec<crate::locate::Candidate>,
+    pub(crate) leaf_entries: Arc<[crate::locate::Candidate]>,
     /// Per region, its facet row 0 (zeros without facets): a compact copy (48 B per region
     /// for n = 5) that the scan reads first, so it stays cached (derived at load).
-    pub(crate) region_first_rows: Vec<f64>,
+    pub(crate) region_first_rows: Arc<[f64]>,
 }
 
 /// The axis's parametric QP `min ½zᵀHz + (Fθ+f)ᵀz  s.t.  Az ≤ b + Sθ` (row-major slices).
@@ -133,6 +134,8 @@ pub struct MpQp<'a> {
 
 impl Table {
     /// Parse and validate a whole table file held in memory (every check of the format).
+    /// Arrays equal bit for bit across axes (surge and sway of a symmetric platform) are
+    /// kept once in memory ([`AxisTable::shares_arrays_with`]).
     pub fn from_bytes(bytes: &[u8]) -> Result<Table, CoreError> {
         let actual = bytes.len() as u64;
         if bytes.len() < MAGIC.len() || bytes[..MAGIC.len()] != MAGIC {
@@ -236,7 +239,8 @@ impl Table {
             return Err(CoreError::BadMetadata("'axes' is empty".into()));
         }
         for (index, axis) in meta.axes.iter().enumerate() {
-            let parsed = AxisTable::from_meta(index, axis, payload)?;
+            let mut parsed = AxisTable::from_meta(index, axis, payload)?;
+            parsed.share_arrays(&self.axes);
             if self.axes.iter().any(|a| a.name == parsed.name) {
                 return Err(CoreError::BadMetadata(format!(
                     "duplicate axis name '{}'",
@@ -251,6 +255,36 @@ impl Table {
 }
 
 impl AxisTable {
+    /// Whether this axis reads the same region, law and tree arrays in memory as `other`
+    /// (equal arrays of axes loaded from one file are kept once: [`Table::from_bytes`]).
+    pub fn shares_arrays_with(&self, other: &AxisTable) -> bool {
+        Arc::ptr_eq(&self.facets, &other.facets)
+            && Arc::ptr_eq(&self.laws, &other.laws)
+            && Arc::ptr_eq(&self.tree_hyperplanes, &other.tree_hyperplanes)
+            && Arc::ptr_eq(&self.leaf_entries, &other.leaf_entries)
+    }
+
+    /// Point each array at the equal array (bit for bit) of an earlier axis, if any: surge
+    /// and sway of a symmetric platform have the same law, and one copy halves the memory
+    /// and the cold data a tick reads. Nothing is shared between axes of different tables.
+    fn share_arrays(&mut self, earlier: &[AxisTable]) {
+        for e in earlier {
+            share(&mut self.region_facet_offsets, &e.region_facet_offsets);
+            share(&mut self.facets, &e.facets);
+            share(&mut self.laws, &e.laws);
+            share(&mut self.region_active_offsets, &e.region_active_offsets);
+            share(&mut self.active, &e.active);
+            share(&mut self.tree_hyperplanes, &e.tree_hyperplanes);
+            share(&mut self.tree_children, &e.tree_children);
+            share(&mut self.leaf_offsets, &e.leaf_offsets);
+            share(&mut self.leaf_regions, &e.leaf_regions);
+            share(&mut self.box_facets_from, &e.box_facets_from);
+            share(&mut self.leaf_facet_skip, &e.leaf_facet_skip);
+            share(&mut self.leaf_entries, &e.leaf_entries);
+            share(&mut self.region_first_rows, &e.region_first_rows);
+        }
+    }
+
     /// The axis's parametric QP in the standard form (for online-QP baselines and checks).
     pub fn mpqp(&self) -> MpQp<'_> {
         MpQp {
@@ -319,19 +353,23 @@ impl AxisTable {
             s: reader.f64s("S", &[Some(q), Some(n)])?,
             theta_min: reader.f64s("theta_min", &[Some(n)])?,
             theta_max: reader.f64s("theta_max", &[Some(n)])?,
-            region_facet_offsets: reader.u32s("region_facet_offsets", &[Some(r + 1)])?,
-            facets: reader.f64s("facets", &[Some(nf), Some(n + 1)])?,
-            laws: reader.f64s("laws", &[Some(r), Some(m), Some(n + 1)])?,
-            region_active_offsets: reader.u32s("region_active_offsets", &[Some(r + 1)])?,
-            active: reader.u32s("active", &[None])?,
-            tree_hyperplanes: reader.f64s("tree_hyperplanes", &[Some(nn), Some(n + 1)])?,
-            tree_children: reader.i32s("tree_children", &[Some(nn), Some(2)])?,
-            leaf_offsets: reader.u32s("leaf_offsets", &[Some(nl + 1)])?,
-            leaf_regions: reader.u32s("leaf_regions", &[None])?,
-            box_facets_from: Vec::new(),
-            leaf_facet_skip: reader.optional_u64s("leaf_facet_skip")?,
-            leaf_entries: Vec::new(),
-            region_first_rows: Vec::new(),
+            region_facet_offsets: reader.u32s("region_facet_offsets", &[Some(r + 1)])?.into(),
+            facets: reader.f64s("facets", &[Some(nf), Some(n + 1)])?.into(),
+            laws: reader
+                .f64s("laws", &[Some(r), Some(m), Some(n + 1)])?
+                .into(),
+            region_active_offsets: reader.u32s("region_active_offsets", &[Some(r + 1)])?.into(),
+            active: reader.u32s("active", &[None])?.into(),
+            tree_hyperplanes: reader
+                .f64s("tree_hyperplanes", &[Some(nn), Some(n + 1)])?
+                .into(),
+            tree_children: reader.i32s("tree_children", &[Some(nn), Some(2)])?.into(),
+            leaf_offsets: reader.u32s("leaf_offsets", &[Some(nl + 1)])?.into(),
+            leaf_regions: reader.u32s("leaf_regions", &[None])?.into(),
+            box_facets_from: Arc::from([]),
+            leaf_facet_skip: reader.optional_u64s("leaf_facet_skip")?.into(),
+            leaf_entries: Arc::from([]),
+            region_first_rows: Arc::from([]),
             name: meta.name.clone(),
             model: meta.model.clone(),
             tracked: meta.tracked.clone(),
@@ -360,9 +398,9 @@ impl AxisTable {
         }
         axis.tree_depth = depth;
         axis.max_tests = max_tests;
-        axis.box_facets_from = axis.trailing_box_facets();
-        axis.leaf_entries = axis.candidates();
-        axis.region_first_rows = axis.first_rows();
+        axis.box_facets_from = axis.trailing_box_facets().into();
+        axis.leaf_entries = axis.candidates().into();
+        axis.region_first_rows = axis.first_rows().into();
         Ok(axis)
     }
 
@@ -445,7 +483,7 @@ impl AxisTable {
         for (k, (&mask, &r)) in self
             .leaf_facet_skip
             .iter()
-            .zip(&self.leaf_regions)
+            .zip(self.leaf_regions.iter())
             .enumerate()
         {
             let r = r as usize;
@@ -689,6 +727,39 @@ fn truncated(what: &'static str, expected: u64, actual: u64) -> CoreError {
 fn align8(n: u64) -> u64 {
     n.div_ceil(8) * 8
 }
+
+/// `mine` becomes `theirs` if they hold the same bits (so `-0.0` and `0.0` differ).
+fn share<T: SameBits>(mine: &mut Arc<[T]>, theirs: &Arc<[T]>) {
+    if !Arc::ptr_eq(mine, theirs)
+        && mine.len() == theirs.len()
+        && mine.iter().zip(theirs.iter()).all(|(a, b)| a.same_bits(b))
+    {
+        *mine = Arc::clone(theirs);
+    }
+}
+
+/// Bitwise equality of the arrays' elements.
+trait SameBits {
+    fn same_bits(&self, other: &Self) -> bool;
+}
+
+impl SameBits for f64 {
+    fn same_bits(&self, other: &Self) -> bool {
+        self.to_bits() == other.to_bits()
+    }
+}
+
+macro_rules! same_bits_by_eq {
+    ($($t:ty),*) => {$(
+        impl SameBits for $t {
+            fn same_bits(&self, other: &Self) -> bool {
+                self == other
+            }
+        }
+    )*};
+}
+
+same_bits_by_eq!(u32, i32, u64, crate::locate::Candidate);
 
 fn read_u16(b: &[u8], at: usize) -> u16 {
     u16::from_le_bytes([b[at], b[at + 1]])

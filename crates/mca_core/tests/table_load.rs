@@ -6,7 +6,7 @@ mod writer;
 use mca_core::table::Table;
 use mca_core::CoreError;
 use serde_json::{json, Value};
-use writer::{assemble, assemble_raw, encode, fix_crc, parts, synthetic, AxisArrays, Synth};
+use writer::{assemble, assemble_raw, encode, fix_crc, parts, synthetic, AxisArrays, Rng, Synth};
 
 fn surge() -> AxisArrays {
     synthetic(Synth {
@@ -49,6 +49,41 @@ fn bad_array_msg(e: &CoreError) -> String {
         CoreError::BadArray { .. } => e.to_string(),
         other => panic!("expected BadArray, got {other:?}"),
     }
+}
+
+/// Surge and sway of a symmetric platform: the same arrays under two names are kept once in
+/// memory and give the same answers; an axis whose facets differ in one bit (−0.0 for 0.0)
+/// is not shared, nor are axes with other arrays.
+#[test]
+fn equal_arrays_of_two_axes_are_kept_once() {
+    let s = surge();
+    let mut twin = s.clone();
+    twin.name = "sway".into();
+    twin.tilt = Some("roll".into());
+    let table = Table::from_bytes(&encode(&[s.clone(), twin.clone()])).expect("valid file");
+    let (a, b) = (table.axis("surge").unwrap(), table.axis("sway").unwrap());
+    assert!(b.shares_arrays_with(a) && a.shares_arrays_with(b));
+    let mut rng = Rng(3);
+    let (mut ua, mut ub) = (vec![0.0; a.n_u], vec![0.0; b.n_u]);
+    for _ in 0..1000 {
+        let theta: Vec<f64> = (0..a.n_theta).map(|_| rng.uniform(-2.5, 3.5)).collect();
+        assert_eq!(
+            a.evaluate_into(&theta, &mut ua),
+            b.evaluate_into(&theta, &mut ub)
+        );
+        assert_eq!(ua, ub);
+    }
+    let zero = twin
+        .facets
+        .iter()
+        .position(|&x| x == 0.0)
+        .expect("a zero coefficient");
+    twin.facets[zero] = -0.0;
+    let table = Table::from_bytes(&encode(&[s, twin])).expect("valid file");
+    let (a, b) = (table.axis("surge").unwrap(), table.axis("sway").unwrap());
+    assert!(!b.shares_arrays_with(a));
+    let heave = Table::from_bytes(&encode(&[surge(), heave()])).expect("valid file");
+    assert!(!heave.axes[1].shares_arrays_with(&heave.axes[0]));
 }
 
 #[test]
