@@ -16,8 +16,9 @@ the node's regions, ``BIG_DUP_LIMIT`` times for a node of more than ``BIG_NODE``
 the long candidate lists that made the tail of point location); nodes of fewer than
 ``MIN_SPLIT`` regions are leaves. The tree is grown in Rust (``mca_core::tree_build``, called
 through ``_core.build_tree``; seeded and the same on every machine).
-``order_for_queries`` then orders candidates and facets and computes the cell masks
-(``leaf_facet_skip``) from a seeded sample of the box; none of it changes an answer.
+``order_for_queries`` then orders candidates (counted in Rust, ``mca_core::tree_order``, on
+``ORDER_SAMPLES`` seeded points) and facets and computes the cell masks (``leaf_facet_skip``,
+on ``MASK_SAMPLES`` points); none of it changes an answer.
 
 Output: the flat arrays of ``docs/table-format.md`` (``tree_hyperplanes``, ``tree_children``,
 ``leaf_offsets``, ``leaf_regions``, ``leaf_facet_skip``) plus depth, node count and

@@ -99,20 +99,31 @@ fn at_neutral(s: DofState, l: &DofLimits) -> bool {
 }
 
 impl Axis {
+    /// The table's θ of this axis's state and `reference`, clamped into the box (the first
+    /// `t.n_theta` entries).
+    fn theta(&self, t: &AxisTable, reference: f64) -> [f64; 5] {
+        let (l, tilt) = (self.lin, self.tilt.map(|(s, _)| s).unwrap_or_default());
+        let mut theta = [0.0; 5];
+        let n = t.n_theta;
+        if n == 5 {
+            theta = [l.pos, l.vel, tilt.pos, tilt.vel, reference];
+        } else {
+            theta[..3].copy_from_slice(&[l.pos, l.vel, reference]);
+        }
+        t.clamp_to_box(&mut theta[..n]);
+        theta
+    }
+
     /// Law accelerations (linear, tilt) and the table location, for `Mode::Cue`.
     fn cue_law(&mut self, reference: f64, dt_s: f64) -> (f64, Option<f64>, Option<(u32, bool)>) {
         let tilt = self.tilt.map(|(s, _)| s).unwrap_or_default();
+        let theta = match &self.drive {
+            Drive::Mpc(t) => self.theta(t, reference),
+            _ => [0.0; 5],
+        };
         match &mut self.drive {
             Drive::Mpc(t) => {
-                let l = self.lin;
-                let mut theta = [0.0; 5];
                 let n = t.n_theta;
-                if n == 5 {
-                    theta = [l.pos, l.vel, tilt.pos, tilt.vel, reference];
-                } else {
-                    theta[..3].copy_from_slice(&[l.pos, l.vel, reference]);
-                }
-                t.clamp_to_box(&mut theta[..n]);
                 let mut u = [0.0; 2];
                 let loc = t.evaluate_into(&theta[..n], &mut u[..t.n_u]);
                 let tilt_u = (t.n_u == 2).then_some(u[1]);
@@ -447,6 +458,25 @@ impl Cueing {
         self.counters.ticks += 1;
         self.tick += 1;
         info
+    }
+
+    /// Bring into the cache what the next tick's point location reads: each MPC axis
+    /// locates θ of its current state and held reference, and the result is dropped. The
+    /// next tick's θ differs only by the inputs that arrive meanwhile, so its descent and
+    /// leaf are (nearly always) the same. Changes nothing; allocation-free. The engine calls
+    /// it before spinning to the deadline: the tick then runs on warm data (a tick after a
+    /// 1 ms sleep otherwise reads the table from memory).
+    pub fn warm(&self) {
+        let refs = self.references();
+        for (axis, &reference) in self.axes.iter().zip(&refs) {
+            if let Drive::Mpc(t) = &axis.drive {
+                let theta = axis.theta(t, reference);
+                let mut u = [0.0; 2];
+                let n = t.n_theta;
+                std::hint::black_box(t.evaluate_into(&theta[..n], &mut u[..t.n_u]));
+                std::hint::black_box(u);
+            }
+        }
     }
 
     fn write_row(&self, t: &[AxisTick; 4], out: &mut PlatformCommand) {

@@ -391,6 +391,32 @@ fn same_table_and_inputs_give_bit_identical_outputs() {
     }
 }
 
+/// `warm` (the engine calls it before each tick) reads the table and changes nothing: the
+/// same outputs bit for bit, the same counters, no allocation.
+#[test]
+fn warming_the_caches_changes_no_output_and_allocates_nothing() {
+    let inputs = drive(800);
+    let mut plain = mpc(false);
+    let mut warmed = mpc(false);
+    let (mut a, mut b) = (PlatformCommand::default(), PlatformCommand::default());
+    let mut allocations = 0;
+    for s in &inputs {
+        plain.push_input(s);
+        warmed.push_input(s);
+        for _ in 0..7 {
+            let ((), n) = alloc_count::counting(|| warmed.warm());
+            allocations += n;
+            let (ia, ib) = (plain.tick(&mut a), warmed.tick(&mut b));
+            assert_eq!(ia, ib);
+            let bits = |c: &PlatformCommand| c.row.map(f64::to_bits);
+            assert_eq!(bits(&a), bits(&b));
+        }
+    }
+    assert_eq!(allocations, 0);
+    assert_eq!(plain.counters(), warmed.counters());
+    assert!(a.row[col::POS].abs() > 0.01, "the drive moved the platform");
+}
+
 /// Drive the supervisor through its cycle with real ticks.
 #[test]
 fn supervisor_cycle_engage_run_stale_park_idle_estop_reset() {

@@ -2,10 +2,11 @@
 //!
 //! One thread owns a [`Cueing`] and runs [`Cueing::tick`] on **absolute deadlines**
 //! `t0 + k · period`: it sleeps (`clock_nanosleep(TIMER_ABSTIME)`) until `deadline − spin`,
-//! then spins on `CLOCK_MONOTONIC` for the last `spin_us`. A late tick is run at once and the
-//! next deadline stays on the grid (catch-up), so the tick count always equals elapsed time ×
-//! rate; a thread that falls more than [`RESYNC_TICKS`] periods behind re-anchors the grid and
-//! counts a resync.
+//! then, if it woke before the deadline, warms the caches for the tick ([`Cueing::warm`])
+//! and spins on `CLOCK_MONOTONIC` for the rest of the last `spin_us`. A late tick is run at
+//! once and the next deadline stays on the grid (catch-up), so the tick count always equals
+//! elapsed time × rate; a thread that falls more than [`RESYNC_TICKS`] periods behind
+//! re-anchors the grid and counts a resync.
 //!
 //! Hand-over, all through bounded lock-free queues (`crossbeam_queue::ArrayQueue`) allocated
 //! in [`Engine::new`]; the tick loop never allocates and never blocks:
@@ -662,6 +663,11 @@ fn tick_loop(
         let deadline_ns = grid_start_ns + grid_index * period_ns;
         os::sleep_until_ns(deadline_ns.saturating_sub(spin_ns));
         let mut start_ns = monotonic_ns();
+        if start_ns < deadline_ns {
+            // time to spare before the deadline: warm the caches for the tick
+            cueing.warm();
+            start_ns = monotonic_ns();
+        }
         while start_ns < deadline_ns {
             std::hint::spin_loop();
             start_ns = monotonic_ns();
