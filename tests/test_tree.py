@@ -11,7 +11,7 @@ from mca_server.builder import build_axis
 from mca_server.errors import InputError
 from mca_server.mpqp import solve_mpqp
 from mca_server.problem import build_problem
-from mca_server.tree import build_tree, order_for_queries
+from mca_server.tree import build_tree, order_for_queries, order_samples
 
 
 @pytest.fixture(scope="module")
@@ -212,6 +212,16 @@ def test_each_leaf_lists_first_the_candidate_holding_most_queries():
         _core.order_candidates(
             stacked, offsets, lo, hi, np.zeros((1, 2)), *args[5:], samples=10, seed=1, threads=1
         )
+
+
+def test_the_order_takes_64_samples_per_leaf_within_bounds():
+    facets, vertices = _square_halves()
+    tree = build_tree(facets, vertices, min_split=2)
+    assert order_samples(tree) == 200_000  # 2 leaves: the floor
+    tree.n_leaves = 30_523
+    assert order_samples(tree) == 64 * 30_523
+    tree.n_leaves = 10**6
+    assert order_samples(tree) == 4_000_000
 
 
 def test_the_rust_builder_rejects_malformed_input_by_name():

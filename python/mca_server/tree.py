@@ -17,7 +17,7 @@ the long candidate lists that made the tail of point location); nodes of fewer t
 ``MIN_SPLIT`` regions are leaves. The tree is grown in Rust (``mca_core::tree_build``, called
 through ``_core.build_tree``; seeded and the same on every machine).
 ``order_for_queries`` then orders candidates (counted in Rust, ``mca_core::tree_order``, on
-``ORDER_SAMPLES`` seeded points) and facets and computes the cell masks (``leaf_facet_skip``,
+``order_samples(tree)`` seeded points) and facets and computes the cell masks (``leaf_facet_skip``,
 on ``MASK_SAMPLES`` points); none of it changes an answer.
 
 Output: the flat arrays of ``docs/table-format.md`` (``tree_hyperplanes``, ``tree_children``,
@@ -113,8 +113,16 @@ def _offsets(counts: NDArray[np.int64]) -> NDArray[np.uint32]:
     return np.concatenate([[0], np.cumsum(counts)]).astype(np.uint32)
 
 
-ORDER_SAMPLES = 2_000_000  # seeded points that order each leaf's candidates
+ORDER_SAMPLES_PER_LEAF = 64  # seeded points that order the candidates, per leaf of the tree
+ORDER_SAMPLES_MAX = 4_000_000  # ... at most (~2 s on one core)
 MASK_SAMPLES = 200_000  # seeded points whose leaves get cell masks (and check them)
+
+
+def order_samples(tree: Tree) -> int:
+    """Seeded points that order a tree's candidates: ``ORDER_SAMPLES_PER_LEAF`` per leaf (the
+    2-DOF seed problem: 30 523 leaves, 1 953 472 points), at least ``MASK_SAMPLES``, at most
+    ``ORDER_SAMPLES_MAX``."""
+    return min(ORDER_SAMPLES_MAX, max(MASK_SAMPLES, ORDER_SAMPLES_PER_LEAF * tree.n_leaves))
 
 
 @dataclass
@@ -132,7 +140,7 @@ def order_for_queries(
     theta_min: F64,
     theta_max: F64,
     *,
-    samples: int = ORDER_SAMPLES,
+    samples: int | None = None,
     mask_samples: int = MASK_SAMPLES,
     seed: int = 0,
     threads: int = 1,
@@ -142,7 +150,7 @@ def order_for_queries(
     The online scan (``mca_core::locate``, two passes) stops testing a candidate at its first
     violated facet and stops the leaf at the first candidate containing θ. So: each leaf
     lists the candidate that most often holds θ first (``_core.order_candidates``, from
-    ``samples`` points: enough that a leaf holding 1/30 000 of the box gets a few dozen);
+    ``samples`` points, by default ``order_samples(tree)``: 64 per leaf);
     each leaf candidate gets the mask of its facets implied by the leaf's cell
     (``cell_implied``, on ``mask_samples`` points: never tested there for θ in the box);
     each region lists first the facets that its busiest leaf must test, the one that most
@@ -163,7 +171,7 @@ def order_for_queries(
         np.ascontiguousarray(tree.tree_children, dtype=np.int32).reshape(-1, 2),
         np.ascontiguousarray(tree.leaf_offsets, dtype=np.uint32),
         np.ascontiguousarray(tree.leaf_regions, dtype=np.uint32),
-        samples=samples,
+        samples=order_samples(tree) if samples is None else samples,
         seed=seed,
         threads=threads,
     )
