@@ -268,20 +268,13 @@ impl AxisTable {
     /// and sway of a symmetric platform have the same law, and one copy halves the memory
     /// and the cold data a tick reads. Nothing is shared between axes of different tables.
     fn share_arrays(&mut self, earlier: &[AxisTable]) {
+        macro_rules! share_fields {
+            ($e:ident: $($field:ident),*) => {$( share(&mut self.$field, &$e.$field); )*};
+        }
         for e in earlier {
-            share(&mut self.region_facet_offsets, &e.region_facet_offsets);
-            share(&mut self.facets, &e.facets);
-            share(&mut self.laws, &e.laws);
-            share(&mut self.region_active_offsets, &e.region_active_offsets);
-            share(&mut self.active, &e.active);
-            share(&mut self.tree_hyperplanes, &e.tree_hyperplanes);
-            share(&mut self.tree_children, &e.tree_children);
-            share(&mut self.leaf_offsets, &e.leaf_offsets);
-            share(&mut self.leaf_regions, &e.leaf_regions);
-            share(&mut self.box_facets_from, &e.box_facets_from);
-            share(&mut self.leaf_facet_skip, &e.leaf_facet_skip);
-            share(&mut self.leaf_entries, &e.leaf_entries);
-            share(&mut self.region_first_rows, &e.region_first_rows);
+            share_fields!(e: region_facet_offsets, facets, laws, region_active_offsets, active,
+                tree_hyperplanes, tree_children, leaf_offsets, leaf_regions, box_facets_from,
+                leaf_facet_skip, leaf_entries, region_first_rows);
         }
     }
 

@@ -96,11 +96,6 @@ fn check(x: &TreeInput<'_>, p: &TreeParams) -> Result<(), CoreError> {
             n + 1
         ));
     }
-    let rises = |o: &[u32], rows: usize| {
-        o.first() == Some(&0)
-            && o.last().map(|&l| l as usize) == Some(rows)
-            && o.windows(2).all(|w| w[0] <= w[1])
-    };
     if x.facet_offsets.len() < 2 {
         return bad("no regions".into());
     }
@@ -115,7 +110,7 @@ fn check(x: &TreeInput<'_>, p: &TreeParams) -> Result<(), CoreError> {
         ("facet_offsets", x.facet_offsets, x.facets.len() / (n + 1)),
         ("vertex_offsets", x.vertex_offsets, x.vertices.len() / n),
     ] {
-        if !rises(o, rows) {
+        if !offsets_rise(o, rows) {
             return bad(format!(
                 "{name} must rise from 0 to {rows} (the rows given)"
             ));
@@ -131,6 +126,13 @@ fn check(x: &TreeInput<'_>, p: &TreeParams) -> Result<(), CoreError> {
         return bad("dup_limit and big_dup_limit must be at least 1".into());
     }
     Ok(())
+}
+
+/// Whether `offsets` rise from 0 to `rows` (one range per item, none negative).
+pub(crate) fn offsets_rise(offsets: &[u32], rows: usize) -> bool {
+    offsets.first() == Some(&0)
+        && offsets.last().map(|&l| l as usize) == Some(rows)
+        && offsets.windows(2).all(|w| w[0] <= w[1])
 }
 
 /// A node waiting to be built: its regions, depth, and where its code goes.

@@ -19,8 +19,11 @@
 //! the order can be estimated from a few dozen samples per leaf even when a leaf holds
 //! 1/30 000 of the box (the default surge table).
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use crate::locate::INSIDE_TOL;
 use crate::splitmix::uniform_at;
+use crate::tree_build::offsets_rise as rises;
 use crate::CoreError;
 
 /// The tree and regions whose candidates are ordered (row-major slices, as stored).
@@ -69,89 +72,15 @@ pub fn order_candidates(
 ) -> Result<CandidateOrder, CoreError> {
     check(x)?;
     let threads = threads.clamp(1, 64);
-    let n_leaves = x.leaf_offsets.len() - 1;
-    // 1. the leaf of every sample (in parallel over samples)
-    let chunk = (samples as usize).div_ceil(threads).max(1);
-    let mut leaf_of_sample = vec![0u32; samples as usize];
-    let cycles: Vec<usize> = std::thread::scope(|s| {
-        let workers: Vec<_> = leaf_of_sample
-            .chunks_mut(chunk)
-            .enumerate()
-            .map(|(t, out)| {
-                s.spawn(move || {
-                    let mut theta = vec![0.0; x.n_theta];
-                    let mut cycles = 0;
-                    for (i, leaf) in out.iter_mut().enumerate() {
-                        sample(x, seed, (t * chunk + i) as u64, &mut theta);
-                        match leaf_of(x, &theta) {
-                            Some(j) => *leaf = j as u32,
-                            None => cycles += 1,
-                        }
-                    }
-                    cycles
-                })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .map(|w| w.join())
-            .collect::<Result<_, _>>()
-    })
-    .map_err(|_| worker_failed())?;
-    if cycles.iter().sum::<usize>() > 0 {
-        return Err(CoreError::InvalidRequest(
-            "order_candidates: the tree has a cycle (a descent visited more nodes than exist)"
-                .into(),
-        ));
-    }
-    // 2. the samples grouped by leaf (a counting sort: ascending sample index in each leaf)
-    let mut starts = vec![0usize; n_leaves + 1];
-    for &j in &leaf_of_sample {
-        starts[j as usize + 1] += 1;
-    }
-    for j in 0..n_leaves {
-        starts[j + 1] += starts[j];
-    }
-    let mut by_leaf = vec![0u32; samples as usize];
-    let mut next = starts.clone();
-    for (k, &j) in leaf_of_sample.iter().enumerate() {
-        by_leaf[next[j as usize]] = k as u32;
-        next[j as usize] += 1;
-    }
-    drop(leaf_of_sample);
-    // 3. each leaf on its own (in parallel over leaves): its data stays in cache
+    let leaves = leaves_of_samples(x, samples, seed, threads)?;
+    let (starts, by_leaf) = group_by_leaf(&leaves, x.leaf_offsets.len() - 1);
+    drop(leaves);
     let mut out = CandidateOrder {
         leaf_regions: x.leaf_regions.to_vec(),
         hits: vec![0; x.leaf_regions.len()],
         rejects: vec![0; x.facets.len() / (x.n_theta + 1)],
     };
-    let next_block = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<Vec<LeafOrder>> = std::thread::scope(|s| {
-        let workers: Vec<_> = (0..threads)
-            .map(|_| {
-                let (starts, by_leaf, next_block) = (&starts, &by_leaf, &next_block);
-                s.spawn(move || {
-                    let mut done = Vec::new();
-                    loop {
-                        let lo =
-                            next_block.fetch_add(LEAF_BLOCK, std::sync::atomic::Ordering::Relaxed);
-                        if lo >= n_leaves {
-                            return done;
-                        }
-                        for j in lo..(lo + LEAF_BLOCK).min(n_leaves) {
-                            done.push(order_leaf(x, seed, j, &by_leaf[starts[j]..starts[j + 1]]));
-                        }
-                    }
-                })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .map(|w| w.join())
-            .collect::<Result<_, _>>()
-    })
-    .map_err(|_| worker_failed())?;
-    for leaf in results.into_iter().flatten() {
+    for leaf in order_leaves(x, seed, threads, &starts, &by_leaf)? {
         let lo = x.leaf_offsets[leaf.leaf] as usize;
         for (k, (r, h)) in leaf.regions.into_iter().zip(leaf.hits).enumerate() {
             out.leaf_regions[lo + k] = r;
@@ -164,11 +93,102 @@ pub fn order_candidates(
     Ok(out)
 }
 
+/// The leaf of every sample, in parallel over the samples.
+fn leaves_of_samples(
+    x: &OrderInput<'_>,
+    samples: u32,
+    seed: u64,
+    threads: usize,
+) -> Result<Vec<u32>, CoreError> {
+    let chunk = (samples as usize).div_ceil(threads).max(1);
+    let mut leaves = vec![0u32; samples as usize];
+    let cycles: Vec<usize> = std::thread::scope(|s| {
+        let workers = leaves.chunks_mut(chunk).enumerate().map(|(t, out)| {
+            s.spawn(move || {
+                let mut theta = vec![0.0; x.n_theta];
+                let mut cycles = 0;
+                for (i, leaf) in out.iter_mut().enumerate() {
+                    sample(x, seed, (t * chunk + i) as u64, &mut theta);
+                    match leaf_of(x, &theta) {
+                        Some(j) => *leaf = j as u32,
+                        None => cycles += 1,
+                    }
+                }
+                cycles
+            })
+        });
+        join_all(workers.collect())
+    })?;
+    if cycles.iter().sum::<usize>() > 0 {
+        return Err(CoreError::InvalidRequest(
+            "order_candidates: the tree has a cycle (a descent visited more nodes than exist)"
+                .into(),
+        ));
+    }
+    Ok(leaves)
+}
+
+/// The samples grouped by leaf (a counting sort: ascending sample index within a leaf):
+/// leaf j's samples are `by_leaf[starts[j]..starts[j + 1]]`.
+fn group_by_leaf(leaves: &[u32], n_leaves: usize) -> (Vec<usize>, Vec<u32>) {
+    let mut starts = vec![0usize; n_leaves + 1];
+    for &j in leaves {
+        starts[j as usize + 1] += 1;
+    }
+    for j in 0..n_leaves {
+        starts[j + 1] += starts[j];
+    }
+    let mut by_leaf = vec![0u32; leaves.len()];
+    let mut next = starts.clone();
+    for (k, &j) in leaves.iter().enumerate() {
+        by_leaf[next[j as usize]] = k as u32;
+        next[j as usize] += 1;
+    }
+    (starts, by_leaf)
+}
+
+/// Every leaf ordered on its own, blocks of leaves handed out to `threads` workers (a leaf's
+/// result does not depend on which worker does it).
+fn order_leaves(
+    x: &OrderInput<'_>,
+    seed: u64,
+    threads: usize,
+    starts: &[usize],
+    by_leaf: &[u32],
+) -> Result<Vec<LeafOrder>, CoreError> {
+    let n_leaves = starts.len() - 1;
+    let next_block = AtomicUsize::new(0);
+    let done: Vec<Vec<LeafOrder>> = std::thread::scope(|s| {
+        let workers = (0..threads).map(|_| {
+            let next_block = &next_block;
+            s.spawn(move || {
+                let mut done = Vec::new();
+                loop {
+                    let lo = next_block.fetch_add(LEAF_BLOCK, Ordering::Relaxed);
+                    if lo >= n_leaves {
+                        return done;
+                    }
+                    for j in lo..(lo + LEAF_BLOCK).min(n_leaves) {
+                        done.push(order_leaf(x, seed, j, &by_leaf[starts[j]..starts[j + 1]]));
+                    }
+                }
+            })
+        });
+        join_all(workers.collect())
+    })?;
+    Ok(done.into_iter().flatten().collect())
+}
+
 /// Leaves a worker takes at a time.
 const LEAF_BLOCK: usize = 256;
 
-fn worker_failed() -> CoreError {
-    CoreError::InvalidRequest("order_candidates: a worker thread panicked".into())
+/// The results of scoped workers, in spawn order; an error if one panicked.
+fn join_all<T>(workers: Vec<std::thread::ScopedJoinHandle<'_, T>>) -> Result<Vec<T>, CoreError> {
+    workers
+        .into_iter()
+        .map(|w| w.join())
+        .collect::<Result<_, _>>()
+        .map_err(|_| CoreError::InvalidRequest("order_candidates: a worker thread panicked".into()))
 }
 
 /// One leaf's new candidate order, its hits, and the rejects its samples counted.
@@ -333,11 +353,6 @@ fn check(x: &OrderInput<'_>) -> Result<(), CoreError> {
     if !x.facets.iter().chain(x.hyperplanes).all(|v| v.is_finite()) {
         return bad("facets and tree hyperplanes must be finite".into());
     }
-    let rises = |o: &[u32], rows: usize| {
-        o.first() == Some(&0)
-            && o.last().map(|&l| l as usize) == Some(rows)
-            && o.windows(2).all(|p| p[0] <= p[1])
-    };
     if x.facet_offsets.len() < 2 || !rises(x.facet_offsets, x.facets.len() / w) {
         return bad(format!(
             "facet_offsets must rise from 0 to {} (the facet rows given)",
