@@ -15,9 +15,9 @@
 //! The samples are grouped by leaf (a counting sort) and each leaf is done on its own, so
 //! its rows stay in cache. Deterministic: sample k's coordinates are draws `k·n … k·n + n −
 //! 1` of one SplitMix64 stream and the counts are integers, so the result is the same for
-//! any number of threads and on every machine. Millions of samples cost about a second, so
-//! the order can be estimated from a few dozen samples per leaf even when a leaf holds
-//! 1/30 000 of the box (the default surge table).
+//! any number of threads and on every machine. Two million samples cost ~1.3 s on one core
+//! (the default surge tree), so the builder can give every leaf 64 of them even when a leaf
+//! holds 1/30 000 of the box.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
