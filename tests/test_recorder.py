@@ -112,7 +112,10 @@ def test_recover_cli_and_corrupt_chunk(tmp_path: Path, capsys: pytest.CaptureFix
     assert cli_main(["log", "recover", str(path), "-o", str(tmp_path / "ok.mcap")]) == 0
     assert "complete" in capsys.readouterr().out
     data = bytearray(path.read_bytes())
-    data[len(data) // 2] ^= 0xFF  # flip a byte inside a middle chunk
+    # flip a byte in the middle of a middle chunk (inside its records, past its header; the
+    # middle of the file may fall between chunks, in a message index that no CRC covers)
+    middle = summary.chunk_indexes[len(summary.chunk_indexes) // 2]
+    data[middle.chunk_start_offset + middle.chunk_length // 2] ^= 0xFF
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     report = recover(bad, tmp_path / "bad_out.mcap")
