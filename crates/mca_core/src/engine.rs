@@ -664,7 +664,10 @@ fn tick_loop(
         os::sleep_until_ns(deadline_ns.saturating_sub(spin_ns));
         let mut start_ns = monotonic_ns();
         if start_ns < deadline_ns {
-            // time to spare before the deadline: warm the caches for the tick
+            // Before the deadline: warm the caches for the tick. Even when that runs past the
+            // deadline it costs the tick little, since the tick then finds warm data: the
+            // memory reads are moved, not added (this VM wakes up to ~90 µs late from the
+            // sleep, so a margin here would skip the warm-up in most ticks).
             cueing.warm();
             start_ns = monotonic_ns();
         }
