@@ -79,10 +79,8 @@ def build_tree(
     if len(vlist) != len(facets):
         raise ValueError(f"{len(facets)} regions have facets, {len(vlist)} vertices")
     hyper, children, offsets, leaf_regions, leaf_depth = _core.build_tree(
-        np.ascontiguousarray(np.vstack(facets), dtype=np.float64),
-        _offsets(n_facets),
-        np.ascontiguousarray(np.vstack([np.zeros((0, n)), *vlist]), dtype=np.float64),
-        _offsets(np.array([v.shape[0] for v in vlist])),
+        *_stacked(facets, n + 1),
+        *_stacked(vlist, n),
         candidates=candidates,
         seed=seed,
         max_depth=max_depth,
@@ -109,8 +107,13 @@ def build_tree(
     )
 
 
-def _offsets(counts: NDArray[np.int64]) -> NDArray[np.uint32]:
-    return np.concatenate([[0], np.cumsum(counts)]).astype(np.uint32)
+def _stacked(blocks: list[F64], width: int) -> tuple[F64, NDArray[np.uint32]]:
+    """The row blocks of every region stacked (C order, float64) and the offsets where each
+    starts, as the ``_core`` tree functions take them."""
+    rows = np.vstack([np.zeros((0, width)), *blocks])
+    counts = np.array([b.shape[0] for b in blocks], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.uint32)
+    return np.ascontiguousarray(rows, dtype=np.float64), offsets
 
 
 ORDER_SAMPLES_PER_LEAF = 64  # seeded points that order the candidates, per leaf of the tree
@@ -160,11 +163,10 @@ def order_for_queries(
     order, and a point on a facet shared by two candidates gets either law (the law is
     continuous). The fallback's ties are broken by the new order (docs/table-format.md)."""
     n = theta_min.shape[0]
-    counts = [f.shape[0] for f in facets]
-    stacked = np.ascontiguousarray(np.vstack(facets) if facets else np.zeros((0, n + 1)))
+    stacked, offsets = _stacked(facets, n + 1)
     leaf_regions, hits, rejects_all = _core.order_candidates(
         stacked,
-        _offsets(np.array(counts, dtype=np.int64)),
+        offsets,
         np.ascontiguousarray(theta_min, dtype=np.float64),
         np.ascontiguousarray(theta_max, dtype=np.float64),
         np.ascontiguousarray(tree.tree_hyperplanes, dtype=np.float64).reshape(-1, n + 1),
@@ -175,7 +177,7 @@ def order_for_queries(
         seed=seed,
         threads=threads,
     )
-    rejects = np.split(rejects_all, np.cumsum(counts)[:-1])
+    rejects = np.split(rejects_all, offsets[1:-1].astype(np.int64))
     busiest = _busiest_entries(leaf_regions, hits, len(facets))
     rng = np.random.default_rng(seed)
     pts = rng.uniform(theta_min, theta_max, size=(mask_samples, n))

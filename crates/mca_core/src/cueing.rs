@@ -17,6 +17,7 @@ use crate::braking::BrakingParams;
 use crate::config::{
     AxisModel, DofLimits, Limits, OnlineConfig, CUEING_AXES, HEAVE, SURGE, SWAY, YAW,
 };
+use crate::locate::Location;
 use crate::platform::DofState;
 use crate::sample::{col, validate, Counters, InputVerdict, PlatformCommand, RejectReason};
 use crate::sample::{TickInfo, VehicleSample};
@@ -98,39 +99,39 @@ fn at_neutral(s: DofState, l: &DofLimits) -> bool {
     s.pos.abs() <= NEUTRAL_REL * l.pos_max && s.vel.abs() <= NEUTRAL_REL * l.vel_max
 }
 
+/// The explicit law of table `t` for the axis state `lin` (and `tilt`) and `reference`: θ
+/// clamped into the box, then located; the first move `u` (its first `t.n_u` entries).
+fn mpc_law(t: &AxisTable, lin: DofState, tilt: DofState, reference: f64) -> ([f64; 2], Location) {
+    let mut theta = [0.0; 5];
+    let n = t.n_theta;
+    if n == 5 {
+        theta = [lin.pos, lin.vel, tilt.pos, tilt.vel, reference];
+    } else {
+        theta[..3].copy_from_slice(&[lin.pos, lin.vel, reference]);
+    }
+    t.clamp_to_box(&mut theta[..n]);
+    let mut u = [0.0; 2];
+    let loc = t.evaluate_into(&theta[..n], &mut u[..t.n_u]);
+    (u, loc)
+}
+
 impl Axis {
-    /// The table's θ of this axis's state and `reference`, clamped into the box (the first
-    /// `t.n_theta` entries).
-    fn theta(&self, t: &AxisTable, reference: f64) -> [f64; 5] {
-        let (l, tilt) = (self.lin, self.tilt.map(|(s, _)| s).unwrap_or_default());
-        let mut theta = [0.0; 5];
-        let n = t.n_theta;
-        if n == 5 {
-            theta = [l.pos, l.vel, tilt.pos, tilt.vel, reference];
-        } else {
-            theta[..3].copy_from_slice(&[l.pos, l.vel, reference]);
-        }
-        t.clamp_to_box(&mut theta[..n]);
-        theta
+    /// The tilt DOF's state (zero for heave and yaw).
+    fn tilt_state(&self) -> DofState {
+        self.tilt.map(|(s, _)| s).unwrap_or_default()
     }
 
     /// Law accelerations (linear, tilt) and the table location, for `Mode::Cue`.
     fn cue_law(&mut self, reference: f64, dt_s: f64) -> (f64, Option<f64>, Option<(u32, bool)>) {
-        let tilt = self.tilt.map(|(s, _)| s).unwrap_or_default();
-        let theta = match &self.drive {
-            Drive::Mpc(t) => self.theta(t, reference),
-            _ => [0.0; 5],
-        };
+        let (lin, tilt) = (self.lin, self.tilt_state());
         match &mut self.drive {
             Drive::Mpc(t) => {
-                let n = t.n_theta;
-                let mut u = [0.0; 2];
-                let loc = t.evaluate_into(&theta[..n], &mut u[..t.n_u]);
+                let (u, loc) = mpc_law(t, lin, tilt, reference);
                 let tilt_u = (t.n_u == 2).then_some(u[1]);
                 (u[0], tilt_u, Some((loc.region, loc.inside)))
             }
             Drive::Washout(w) => {
-                let (a, b) = w.step(reference, self.lin, tilt, dt_s);
+                let (a, b) = w.step(reference, lin, tilt, dt_s);
                 (a, self.tilt.is_some().then_some(b), None)
             }
             Drive::Off => (0.0, None, None),
@@ -470,11 +471,7 @@ impl Cueing {
         let refs = self.references();
         for (axis, &reference) in self.axes.iter().zip(&refs) {
             if let Drive::Mpc(t) = &axis.drive {
-                let theta = axis.theta(t, reference);
-                let mut u = [0.0; 2];
-                let n = t.n_theta;
-                std::hint::black_box(t.evaluate_into(&theta[..n], &mut u[..t.n_u]));
-                std::hint::black_box(u);
+                std::hint::black_box(mpc_law(t, axis.lin, axis.tilt_state(), reference));
             }
         }
     }

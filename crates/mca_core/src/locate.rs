@@ -39,7 +39,7 @@ pub struct Location {
 /// A parameter vector with its dot product against a stored row `[a_0 … a_{n-1}, c]`.
 /// Implemented for fixed sizes (fully unrolled, one bounds check) and for any size; both
 /// sum in the same order, so they give bit-identical results.
-trait Theta {
+pub(crate) trait Theta {
     /// `a·θ` for a row whose first `n_theta` entries are `a`, summed left to right.
     fn dot(&self, row: &[f64]) -> f64;
 }
@@ -57,7 +57,7 @@ impl<const N: usize> Theta for [f64; N] {
 }
 
 /// Any-size θ (the dimensions without a specialised path).
-struct AnyTheta<'a>(&'a [f64]);
+pub(crate) struct AnyTheta<'a>(pub(crate) &'a [f64]);
 
 impl Theta for AnyTheta<'_> {
     #[inline(always)]

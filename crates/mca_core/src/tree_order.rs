@@ -21,7 +21,7 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use crate::locate::INSIDE_TOL;
+use crate::locate::{AnyTheta, Theta, INSIDE_TOL};
 use crate::splitmix::uniform_at;
 use crate::tree_build::offsets_rise as rises;
 use crate::CoreError;
@@ -279,7 +279,7 @@ fn violated<'a>(
     let r = r as usize;
     (x.facet_offsets[r] as usize..x.facet_offsets[r + 1] as usize).filter(move |&f| {
         let row = &x.facets[f * w..(f + 1) * w];
-        dot(&row[..w - 1], theta) - row[w - 1] > INSIDE_TOL
+        AnyTheta(theta).dot(row) - row[w - 1] > INSIDE_TOL
     })
 }
 
@@ -303,22 +303,13 @@ fn leaf_of(x: &OrderInput<'_>, theta: &[f64]) -> Option<usize> {
     let mut k = 0usize;
     for _ in 0..n_nodes {
         let row = &x.hyperplanes[k * w..(k + 1) * w];
-        let child = x.children[2 * k + usize::from(dot(&row[..n], theta) > row[n])];
+        let child = x.children[2 * k + usize::from(AnyTheta(theta).dot(row) > row[n])];
         if child < 0 {
             return Some((-(i64::from(child)) - 1) as usize);
         }
         k = child as usize;
     }
     None
-}
-
-/// `a·θ` summed left to right, as `locate` does.
-fn dot(a: &[f64], theta: &[f64]) -> f64 {
-    let mut s = a[0] * theta[0];
-    for i in 1..a.len() {
-        s += a[i] * theta[i];
-    }
-    s
 }
 
 fn check(x: &OrderInput<'_>) -> Result<(), CoreError> {
