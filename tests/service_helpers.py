@@ -114,7 +114,7 @@ def start_collector(endpoint: str, rig: str, out: Path) -> subprocess.Popen[byte
 def client(endpoint: str) -> Any:
     import zenoh
 
-    from mca_server.zenoh_config import client_config
+    from mca_server.service.server.zenoh_config import client_config
 
     return zenoh.open(client_config(endpoint))
 
@@ -160,7 +160,7 @@ class StatusWatch:
 def _collect(endpoint: str, rig: str, out: str) -> None:
     import zenoh
 
-    from mca_server.zenoh_config import client_config
+    from mca_server.service.server.zenoh_config import client_config
 
     stop_ev = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop_ev.set())

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mca_server import config, table_io
-from mca_server.axis_table import AxisTable
+from mca_server import config
+from mca_server.table import file_format as table_io
+from mca_server.table.axis import AxisTable
 
 LO = np.array([-0.25, -0.5, -10.0])
 HI = -LO

@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 
 from fidelity_helpers import fast_config
-from mca_server import adaptive, baselines, config, metrics, optimal, scenarios
-from mca_server.build import cached_table_path
-from mca_server.cue import cue
+from mca_server import config
+from mca_server.drives import scenarios
+from mca_server.fidelity import adaptive, baselines, metrics, optimal
+from mca_server.offline.table_builder import cached_table_path
+from mca_server.online.cue import cue
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mca_server import _core, config, errors, table_io
+from mca_server import _core, config, errors
+from mca_server.table import file_format as table_io
 from synthetic_table import write_grid_table
 
 N_POINTS = 10_000
@@ -102,7 +103,7 @@ model = "off"
 
 def test_rust_matches_python_on_a_built_2dof_table(tmp_path: Path) -> None:
     """A real 2-DOF table from the builder (N = 3, Nc = 1: a few hundred regions, seconds)."""
-    from mca_server.build import build_to_file
+    from mca_server.offline.table_builder import build_to_file
 
     cfg = config.loads(SMALL_2DOF)
     path = tmp_path / "surge.mcat"
@@ -138,7 +139,7 @@ def _masks_only_save_work(path: Path, stripped: Path) -> None:
 def test_rust_matches_python_on_default_2dof_table() -> None:
     """The default config's table (all four axes) from the build cache; built if missing
     (minutes on a loaded 2-core machine, hence slow)."""
-    from mca_server.build import cached_table_path
+    from mca_server.offline.table_builder import cached_table_path
 
     path = cached_table_path(config.default())
     rust = _core.Table(str(path))

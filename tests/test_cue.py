@@ -1,4 +1,5 @@
-"""Offline cueing (contract): `mca cue` and `mca_server.cue` on real drives, every limit kept."""
+"""Offline cueing (contract): `mca cue` and `mca_server.online.cue` on real drives, every
+limit kept."""
 
 from __future__ import annotations
 
@@ -11,9 +12,10 @@ import numpy as np
 import pytest
 
 import mca_server
-from mca_server import _core, config, errors, scenarios
+from mca_server import _core, config, errors
 from mca_server.cli import main
-from mca_server.cue import COMMAND_COLUMNS, read_vehicle_csv, write_command_csv
+from mca_server.drives import scenarios
+from mca_server.online.cue import COMMAND_COLUMNS, read_vehicle_csv, write_command_csv
 from synthetic_table import CONFIG, write_grid_table
 
 HEADER = "t,x,y,z,roll,pitch,yaw,vx,vy,vz,ax,ay,az,roll_rate,pitch_rate,yaw_rate,fx,fy,fz"

@@ -1,4 +1,4 @@
-"""The cueing lower bound (``mca_server.cue_bound``): analytic cases, and a real drive on
+"""The cueing lower bound (``mca_server.fidelity.bound``): analytic cases, and a real drive on
 which both algorithms must stay at or above it."""
 
 from __future__ import annotations
@@ -7,8 +7,10 @@ import math
 
 import numpy as np
 
-from mca_server import config, cue_bound, scenarios
-from mca_server.evaluate import make_jobs, run_jobs
+from mca_server import config
+from mca_server.drives import scenarios
+from mca_server.fidelity import bound as cue_bound
+from mca_server.fidelity.evaluate import make_jobs, run_jobs
 
 DT = 1e-3
 NO_RAIL = dict(position_m=1e-9, velocity_m_s=1e-9, acceleration_m_s2=1e-6)

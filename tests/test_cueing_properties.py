@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mca_server import _core, config
-from mca_server.build import cached_table_path
+from mca_server.offline.table_builder import cached_table_path
 
 GOLDEN = Path(__file__).parent / "golden" / "heave_small.mcat"
 COL = {name: i for i, name in enumerate(_core.COMMAND_COLUMNS)}

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from fidelity_helpers import fast_config
-from mca_server import evaluate, metrics, scenarios, tuning
+from mca_server.drives import scenarios
+from mca_server.fidelity import evaluate, metrics, tuning
 
 
 def test_jobs_on_a_process_pool_equal_in_process_runs() -> None:
@@ -37,7 +38,7 @@ def test_pareto_front_and_grid_variants() -> None:
 
 
 def test_core_run_ticks_like_cue_and_reports_the_bounds() -> None:
-    from mca_server.cue import cue
+    from mca_server.online.cue import cue
 
     cfg = fast_config()
     d = scenarios.drive("braking_step", rate_hz=50.0)

@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from mca_server import config, metrics
+from mca_server import config
+from mca_server.fidelity import metrics
 
 G = metrics.G_M_S2
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from mca_server import config
-from mca_server.mpqp import Region, solve_mpqp
-from mca_server.problem import MpQp, build_problem
-from mca_server.qp import QpSolver, polish
+from mca_server.offline.mpqp import Region, solve_mpqp
+from mca_server.offline.problem import MpQp, build_problem
+from mca_server.offline.qp import QpSolver, polish
 
 
 def _toy(H, F, A, b, S, lo, hi, n_u=1) -> MpQp:
@@ -169,7 +169,7 @@ def test_two_dof_law_equals_clarabel_and_covers():
 
 
 def test_vectorised_index_locate_equals_a_linear_scan():
-    from mca_server.mpqp import IN_TOL, Explorer
+    from mca_server.offline.mpqp import IN_TOL, Explorer
 
     ex = Explorer(build_problem(config.default(), "heave"), progress=False, seed=3)
     ex.run()
@@ -204,7 +204,7 @@ def test_facet_helper_process_gives_the_same_regions_in_the_same_order():
 def test_a_dead_facet_helper_is_replaced_by_local_work(monkeypatch):
     import os
 
-    from mca_server import facets
+    from mca_server.offline import facets
 
     def die(conn) -> None:
         conn.recv()
@@ -227,7 +227,7 @@ def test_a_dead_facet_helper_is_replaced_by_local_work(monkeypatch):
 
 
 def test_a_failed_deferred_lp_repeats_the_exploration_without_deferring(monkeypatch):
-    from mca_server import facets, mpqp
+    from mca_server.offline import facets, mpqp
 
     runs = []
     original = mpqp.Explorer.run

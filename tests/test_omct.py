@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from mca_server import omct
+from mca_server.fidelity import omct
 
 G = omct.G_M_S2
 

@@ -7,7 +7,7 @@ import pytest
 
 from mca_server import config
 from mca_server.errors import BuildError
-from mca_server.problem import build_problem
+from mca_server.offline.problem import build_problem
 
 CFG = config.default()
 

@@ -8,10 +8,10 @@ import struct
 import numpy as np
 import pytest
 
-from mca_server import protocol
 from mca_server.errors import ConfigError, ProtocolError
-from mca_server.keys import RigKeys
-from mca_server.mcap_decode import cdr_decoder
+from mca_server.log.decode import cdr_decoder
+from mca_server.wire import protocol
+from mca_server.wire.keys import RigKeys
 
 # The worked example of docs/protocol.md, byte for byte.
 DOC_EXAMPLE_HEX = (

@@ -8,10 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from mca_server import _core, protocol, scenarios
+from mca_server import _core
 from mca_server.cli import main as cli_main
-from mca_server.recorder import Recorder
-from mca_server.service import table_hash
+from mca_server.drives import scenarios
+from mca_server.log.recorder import Recorder
+from mca_server.table.file_format import table_hash
+from mca_server.wire import protocol
 from service_helpers import base_config, service_table
 
 PERIOD_NS = 1_000_000
@@ -120,7 +122,7 @@ def test_recue_with_another_table_and_text_output(
     out = capsys.readouterr().out
     assert "input->command latency us: p50 350.0" in out
     assert "deterministic: True" in out and "re-cue with" in out
-    from mca_server.replay import replay
+    from mca_server.log.replay import replay
 
     rep = replay(log, table=table, recue_table=table)
     # the same table re-cues to exactly the logged commands

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from fidelity_helpers import fast_config
-from mca_server import omct, report, scenarios
+from mca_server.drives import scenarios
+from mca_server.fidelity import omct, report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

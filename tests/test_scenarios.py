@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mca_server import protocol, scenarios
+from mca_server.drives import scenarios
 from mca_server.errors import LogError, McaError
+from mca_server.wire import protocol
 
 G = 9.80665
 WIDTH = scenarios.VEHICLE_WIDTH_M

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import zenoh
 
-from mca_server import config, protocol
+from mca_server import config
+from mca_server.wire import protocol
 from service_helpers import BASE_CONFIG, free_port, service_table, start_server, stop
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "zenoh-secure"
@@ -118,7 +119,7 @@ def test_zenoh_config_pass_through_and_tuning(tmp_path: Path) -> None:
     """A user's zenoh file is used as is (mode, endpoints, TLS...); mca's latency settings
     are added only where the file does not choose a value; a bad file names itself."""
     from mca_server.errors import ConfigError
-    from mca_server.zenoh_config import server_config
+    from mca_server.service.server.zenoh_config import server_config
 
     f = tmp_path / "z.json5"
     f.write_text('{ mode: "router", listen: { endpoints: ["tcp/127.0.0.1:0"] },'

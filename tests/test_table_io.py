@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mca_server import Table, TableError, config, table_io
-from mca_server.axis_table import ARRAY_FIELDS, AxisTable
-from mca_server.toy_table import toy_solution, toy_table
+from mca_server import Table, TableError, config
+from mca_server.table import file_format as table_io
+from mca_server.table.axis import ARRAY_FIELDS, AxisTable
+from mca_server.table.toy import toy_solution, toy_table
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = ROOT / "tests" / "golden"

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from mca_server import _core, config
-from mca_server.axis_table import INSIDE_TOL
-from mca_server.builder import build_axis
 from mca_server.errors import InputError
-from mca_server.mpqp import solve_mpqp
-from mca_server.problem import build_problem
-from mca_server.tree import build_tree, order_for_queries, order_samples
+from mca_server.offline.axis_builder import build_axis
+from mca_server.offline.mpqp import solve_mpqp
+from mca_server.offline.problem import build_problem
+from mca_server.offline.tree import build_tree, order_for_queries, order_samples
+from mca_server.table.axis import INSIDE_TOL
 
 
 @pytest.fixture(scope="module")

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from mca_server import config
-from mca_server.builder import build_axis
 from mca_server.errors import BuildError
-from mca_server.qp import QpSolver, polish, solve_qp
-from mca_server.verify import feasibility_margin, locate_all, verify_table
+from mca_server.offline.axis_builder import build_axis
+from mca_server.offline.qp import QpSolver, polish, solve_qp
+from mca_server.offline.verify import feasibility_margin, locate_all, verify_table
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,7 @@ def heave():
 
 
 def test_build_axis_fills_every_array(heave):
-    from mca_server.axis_table import ARRAY_FIELDS
+    from mca_server.table.axis import ARRAY_FIELDS
 
     want = {"f64": np.float64, "u32": np.uint32, "i32": np.int32, "u64": np.uint64}
     for name, dtype in ARRAY_FIELDS:
@@ -97,7 +97,7 @@ def test_feasibility_margin_sign(heave):
 
 
 def test_batched_evaluation_is_bit_identical_to_the_reference(heave):
-    from mca_server.verify import evaluate_all
+    from mca_server.offline.verify import evaluate_all
 
     rng = np.random.default_rng(21)
     pad = 0.05 * (heave.theta_max - heave.theta_min)  # some points outside the box
@@ -114,7 +114,7 @@ def test_batched_evaluation_is_bit_identical_to_the_reference(heave):
 
 
 def test_batched_kkt_certificate_agrees_with_the_scalar_one(heave):
-    from mca_server.qp import kkt_certify, kkt_certify_batch
+    from mca_server.offline.qp import kkt_certify, kkt_certify_batch
 
     rng = np.random.default_rng(22)
     pts = rng.uniform(heave.theta_min, heave.theta_max, (300, heave.n_theta))
@@ -159,7 +159,7 @@ def test_batched_verification_flags_a_corrupted_law(heave, workers):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_background_references_give_the_same_report(heave, workers):
-    from mca_server.verify import start_references
+    from mca_server.offline.reference_solves import start_references
 
     centres = heave.theta_min + 0.5 * (heave.theta_max - heave.theta_min)
     extra = np.vstack([centres, centres + 0.01])
@@ -174,7 +174,7 @@ def test_background_references_give_the_same_report(heave, workers):
 
 
 def test_background_references_of_other_points_are_refused(heave):
-    from mca_server.verify import ReferenceSolves, qp_data, random_points
+    from mca_server.offline.reference_solves import ReferenceSolves, qp_data, random_points
 
     with ReferenceSolves(qp_data(heave), workers=1) as refs:
         refs.submit(random_points(heave.theta_min, heave.theta_max, 100, 1))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mca_server import vestibular
+from mca_server.fidelity import vestibular
 
 
 def _otolith_step(t: np.ndarray, m: vestibular.Otolith) -> np.ndarray:

@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 
 from mca_server import config
-from mca_server.builder import build_axis
-from mca_server.problem import MpQp, build_problem
-from mca_server.qp import QpSolver
+from mca_server.offline.axis_builder import build_axis
+from mca_server.offline.problem import MpQp, build_problem
+from mca_server.offline.qp import QpSolver
 
 DEFAULT_CASES = "heave:5:2,heave:10:2,heave:20:2,surge:5:2,surge:10:2"
 

@@ -3,7 +3,7 @@
     python tools/bench_core.py [--minutes 10] [--reference-s 2] [--clarabel-s 0.5]
 
 Prints µs per 1 kHz tick of
-- ``mca_server.cue`` (validation + ``_core.Cueing.run``, GIL released) on a ``--minutes``
+- ``mca_server.online.cue`` (validation + ``_core.Cueing.run``, GIL released) on a ``--minutes``
   drive (1 kHz input; target ≤ 3 µs per tick), and ``_core.Cueing.run`` alone;
 - the core's classical washout on the same drive (baseline in the same core);
 - the pure-Python reference loop (``online_ref`` with ``AxisTable.locate`` / ``law_at``:
@@ -21,9 +21,11 @@ import time
 
 import numpy as np
 
-from mca_server import _core, baselines, config, online_ref, scenarios
-from mca_server.build import cached_table_path
-from mca_server.cue import cue
+from mca_server import _core, config
+from mca_server.drives import scenarios
+from mca_server.fidelity import baselines, online_ref
+from mca_server.offline.table_builder import cached_table_path
+from mca_server.online.cue import cue
 
 DRIVES = ("double_lane_change", "slalom", "braking_step", "sustained_curve", "step_accel")
 
@@ -87,7 +89,7 @@ def main() -> None:
     us_run = per_tick_us(s_run, cmd_run)
     us_wash = per_tick_us(s_wash, cmd_wash)
     print(
-        f"mca_server.cue (mpc)    {us_cue:8.3f} us/tick  ({cmd.shape[0]} ticks, "
+        f"mca_server.online.cue (mpc)    {us_cue:8.3f} us/tick  ({cmd.shape[0]} ticks, "
         f"{s_cue:.2f} s; target <= 3 us)"
     )
     print(f"_core.Cueing.run (mpc)  {us_run:8.3f} us/tick")

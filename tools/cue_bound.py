@@ -3,18 +3,19 @@
     python tools/cue_bound.py [DRIVE ...] [--config C.toml]
 
 For every drive: the specific-force RMSE (``rmse_sf``) of the explicit MPC and of the
-classical washout (``mca_server.evaluate``), and the lower bound of ``mca_server.cue_bound``
-(no algorithm keeping the platform's limits can track better, even knowing the whole drive
-in advance), then the ratios MPC/washout and bound/washout. A ratio target below the
-bound/washout ratio is out of reach for any algorithm on that platform.
+classical washout (``mca_server.fidelity.evaluate``), and the lower bound of
+``mca_server.fidelity.bound`` (no algorithm keeping the platform's limits can track better,
+even knowing the whole drive in advance), then the ratios MPC/washout and bound/washout. A
+ratio target below the bound/washout ratio is out of reach for any algorithm on that platform.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from mca_server import config, scenarios
-from mca_server.evaluate import add_bounds, make_jobs, run_jobs
+from mca_server import config
+from mca_server.drives import scenarios
+from mca_server.fidelity.evaluate import add_bounds, make_jobs, run_jobs
 
 
 def main() -> int:

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from mca_server import config
+from mca_server import config, config_keys
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "config.md"
 
@@ -61,9 +61,9 @@ MEANINGS = {
 
 #: Per-axis defaults that differ from the schema default, by schema section.
 AXIS_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
-    "cueing.<axis>": config._AXIS_DEFAULTS,
-    "cueing.<axis>.weights": config._AXIS_WEIGHT_DEFAULTS,
-    "washout.<axis>": config._WASHOUT_AXIS_DEFAULTS,
+    "cueing.<axis>": config_keys.AXIS_DEFAULTS,
+    "cueing.<axis>.weights": config_keys.AXIS_WEIGHT_DEFAULTS,
+    "washout.<axis>": config_keys.WASHOUT_AXIS_DEFAULTS,
 }
 
 
@@ -75,7 +75,7 @@ def _num(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def _default(section: str, name: str, key: config.Key) -> str:
+def _default(section: str, name: str, key: config_keys.Key) -> str:
     if key.default is None:
         return "required"
     text = _num(key.default)
@@ -88,7 +88,7 @@ def _default(section: str, name: str, key: config.Key) -> str:
     return f"{text} ({', '.join(others)})" if others else text
 
 
-def _range(key: config.Key) -> str:
+def _range(key: config_keys.Key) -> str:
     if key.choices:
         return " \\| ".join(f"`{c}`" for c in key.choices)
     if isinstance(key.default, str):
@@ -99,7 +99,7 @@ def _range(key: config.Key) -> str:
 
 def render() -> str:
     lines = [HEAD]
-    tilt_only = set(config._CUEING_TILT)
+    tilt_only = set(config_keys.CUEING_TILT)
     for section, keys in config.schema().items():
         lines += [
             f"## `[{section}]`",

@@ -36,12 +36,13 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from mca_server import config, scenarios
-from mca_server.keys import RigKeys
-from mca_server.replay import replay
-from mca_server.service import cached_table_for
-from mca_server.sim import publish_drive
-from mca_server.zenoh_config import client_config
+from mca_server import config
+from mca_server.drives import scenarios
+from mca_server.log.replay import replay
+from mca_server.service.server.sim import publish_drive
+from mca_server.service.server.table_choice import cached_table_for
+from mca_server.service.server.zenoh_config import client_config
+from mca_server.wire.keys import RigKeys
 
 
 def _free_port() -> int:

@@ -1,7 +1,5 @@
 """mca: explicit-MPC motion cueing for driving simulators."""
 
-from mca_server.build import build_table
-from mca_server.cue import cue
 from mca_server.errors import (
     BuildError,
     ConfigError,
@@ -12,9 +10,10 @@ from mca_server.errors import (
     StateError,
     TableError,
 )
+from mca_server.offline.table_builder import build_table
+from mca_server.online.cue import cue
 from mca_server.table import Table
-
-__version__ = "0.1.0"
+from mca_server.version import __version__
 
 __all__ = [
     "BuildError",

@@ -71,7 +71,7 @@ def _exit_now(code: int) -> None:
     finished, its session closed). Zenoh's runtime threads may still drop Python objects while
     the interpreter finalizes; CPython then ends such a thread with ``pthread_exit``, whose
     forced unwind through Rust frames aborts the process ("FATAL: exception not rethrown",
-    exit -6; seen about once in ten test runs of the server)."""
+    exit -6)."""
     import os
 
     sys.stdout.flush()

@@ -1,6 +1,6 @@
 """Configuration: TOML in, a validated, frozen, fully resolved ``Config`` out.
 
-Every key, its unit, default and allowed range is declared once in ``_SCHEMA`` below and
+Every key, its unit, default and allowed range is declared once in ``mca_server.config_keys`` and
 documented in ``docs/config.md``. Files use SI units with angles in degrees; the loaded
 ``Config`` holds SI with angles in radians. Unknown keys and out-of-range values raise
 ``ConfigError`` naming the key, the value and the allowed range.
@@ -18,134 +18,15 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mca_server import config_keys as keys
+from mca_server.config_keys import BRAKING_LAWS as BRAKING_LAWS
+from mca_server.config_keys import CUEING_AXES as CUEING_AXES
+from mca_server.config_keys import MODELS as MODELS
+from mca_server.config_keys import ROTATION_AXES as ROTATION_AXES
+from mca_server.config_keys import TILT_OF_AXIS as TILT_OF_AXIS
+from mca_server.config_keys import TRANSLATION_AXES as TRANSLATION_AXES
+from mca_server.config_keys import Key as Key
 from mca_server.errors import ConfigError
-
-TRANSLATION_AXES = ("surge", "sway", "heave")
-ROTATION_AXES = ("roll", "pitch", "yaw")
-CUEING_AXES = ("surge", "sway", "heave", "yaw")
-# The tilt used by each 2-DOF axis for tilt coordination (seed II.E).
-TILT_OF_AXIS = {"surge": "pitch", "sway": "roll"}
-MODELS = ("2dof", "1dof", "washout", "off")
-BRAKING_LAWS = ("table2", "eq14")
-
-
-@dataclass(frozen=True)
-class Key:
-    """One scalar config key: default, inclusive range, unit and whether it is an angle."""
-
-    default: Any
-    lo: float | None = None
-    hi: float | None = None
-    unit: str = ""
-    doc: str = ""
-    degrees: bool = False  # given in degrees in the file, stored in radians
-    choices: tuple[str, ...] = ()
-    integer: bool = False
-
-
-_TRANSLATION_LIMITS = {
-    "position": Key(None, 1e-3, 100.0, "m", "|pos| <= position"),
-    "velocity": Key(None, 1e-3, 100.0, "m/s", "|vel| <= velocity"),
-    "acceleration": Key(None, 1e-3, 100.0, "m/s^2", "|acc| <= acceleration"),
-}
-_ROTATION_LIMITS = {
-    "angle": Key(None, 0.01, 90.0, "deg", "|angle| <= angle", degrees=True),
-    "rate": Key(None, 0.01, 360.0, "deg/s", "|rate| <= rate", degrees=True),
-    "acceleration": Key(None, 0.01, 3600.0, "deg/s^2", "|ang. acc| <= acceleration", degrees=True),
-}
-_MPC = {
-    "sample_time_s": Key(0.1, 1e-3, 1.0, "s", "MPC model sampling time (eq. 16 dt)"),
-    "horizon": Key(5, 1, 60, "", "prediction horizon N", integer=True),
-    "control_horizon": Key(2, 1, 60, "", "control horizon Nc (move blocking)", integer=True),
-    "c_v": Key(1.0, 0.0, 10.0, "", "velocity factor of the braking condition, eq. (12)"),
-    "c_u": Key(0.45, 0.0, 10.0, "", "acceleration factor of the braking condition, eq. (12)"),
-    "gravity_m_s2": Key(9.80665, 9.0, 10.5, "m/s^2", "gravity used by tilt coordination"),
-}
-_CUEING_COMMON = {
-    "model": Key("2dof", unit="", doc="2dof | 1dof | washout | off", choices=MODELS),
-    "braking_time_s": Key(1.5, 0.05, 10.0, "s", "braking time T of eq. (12), linear DOF"),
-    "reference_limit": Key(
-        6.0, 0.01, 100.0, "m/s^2 (yaw: deg/s)", "parameter box of the reference"
-    ),
-    "braking_decel": Key(0.5, 0.01, 100.0, "m/s^2 (yaw: deg/s^2)", "u_thd of table 2 / eq. (14)"),
-    "velocity_time_constant_s": Key(0.3, 0.01, 10.0, "s", "T_v of the velocity-limit law"),
-}
-_CUEING_TILT = {
-    "tilt_braking_time_s": Key(1.0, 0.05, 10.0, "s", "braking time of the tilt condition"),
-    "tilt_braking_decel": Key(
-        11.0, 0.01, 3600.0, "deg/s^2", "u_thd of the tilt braking law", degrees=True
-    ),
-    "tilt_rate_time_constant_s": Key(0.2, 0.01, 10.0, "s", "T_v of the tilt-rate limit law"),
-}
-_WEIGHTS = {
-    "specific_force": Key(1.0, 0.0, 1e6, "1/(m/s^2)^2", "tracking error weight Q_u (eq. 16)"),
-    "position": Key(0.02, 0.0, 1e6, "1/m^2", "position weight Q_x (washout)"),
-    "velocity": Key(0.05, 0.0, 1e6, "1/(m/s)^2", "velocity weight"),
-    "tilt": Key(0.0, 0.0, 1e6, "1/rad^2", "tilt angle weight"),
-    "tilt_rate": Key(0.5, 0.0, 1e6, "1/(rad/s)^2", "tilt rate weight"),
-    "lin_acc": Key(1e-3, 1e-9, 1e6, "1/(m/s^2)^2", "linear acceleration input weight R"),
-    "tilt_acc": Key(1e-2, 1e-9, 1e6, "1/(rad/s^2)^2", "tilt acceleration input weight R"),
-}
-_WASHOUT = {
-    "gain": Key(0.6, 0.0, 10.0, "", "k of the Table 1 high-pass"),
-    "hp_omega_rad_s": Key(2.5, 0.01, 100.0, "rad/s", "omega_n1 of the 2nd-order high-pass"),
-    "hp_zeta": Key(1.0, 0.1, 10.0, "", "xi of the 2nd-order high-pass"),
-    "washout_omega_rad_s": Key(0.3, 0.0, 100.0, "rad/s", "omega_w of the washout pole"),
-    "tilt_gain": Key(1.0, 0.0, 10.0, "", "k of the tilt low-pass"),
-    "tilt_omega_rad_s": Key(1.0, 0.01, 100.0, "rad/s", "omega_n2 of the tilt low-pass"),
-    "tilt_zeta": Key(1.0, 0.1, 10.0, "", "xi of the tilt low-pass"),
-    "rate_omega_rad_s": Key(0.2, 0.0, 100.0, "rad/s", "omega_b of the yaw-rate high-pass"),
-}
-_SUPERVISOR = {
-    "stale_timeout_s": Key(0.05, 0.002, 10.0, "s", "input older than this -> soft stop"),
-    "engage_time_s": Key(2.0, 0.05, 60.0, "s", "duration of the engage ramp"),
-    "park_time_s": Key(4.0, 0.05, 120.0, "s", "upper bound on the parking manoeuvre"),
-    "max_specific_force_m_s2": Key(30.0, 1.0, 1000.0, "m/s^2", "|input| above -> rejected"),
-    "max_angular_rate_rad_s": Key(10.0, 0.1, 1000.0, "rad/s", "|input rate| above -> rejected"),
-}
-_ENGINE = {
-    "tick_rate_hz": Key(1000.0, 10.0, 10000.0, "Hz", "online tick rate"),
-    "spin_us": Key(100.0, 0.0, 5000.0, "us", "busy-wait before each deadline"),
-    "realtime_priority": Key(0, 0, 99, "", "SCHED_FIFO priority, 0 = off", integer=True),
-    "phase_lock": Key(1, 0, 1, "", "1 = lock the tick phase to the input arrivals", integer=True),
-    "phase_target_us": Key(
-        300.0, 10.0, 900.0, "us", "locked: inputs arrive this long before the tick starts"
-    ),
-    "input_wait_us": Key(
-        300.0, 0.0, 900.0, "us", "a tick holds its start at most this long for a due, late input"
-    ),
-}
-_SERVICE = {
-    "prefix": Key("mca", doc="key expression prefix"),
-    "rig": Key("rig1", doc="rig name, one key space per rig"),
-    "zenoh_config": Key("", doc="path to a zenoh JSON5 config (relative to this file)"),
-    "status_rate_hz": Key(20.0, 1.0, 100.0, "Hz", "status publication rate"),
-    "log_dir": Key("logs", doc="directory of MCAP logs (relative to the working dir)"),
-    "flush_interval_s": Key(0.05, 0.005, 1.0, "s", "MCAP flush period (crash loss bound)"),
-}
-
-# Per-axis defaults that differ from _CUEING_COMMON.
-_AXIS_DEFAULTS: dict[str, dict[str, Any]] = {
-    # braking_decel / T_v tuned with `mca tune` over the built-in drives (docs/fidelity.md).
-    "surge": {"model": "2dof", "braking_decel": 5.0, "velocity_time_constant_s": 0.1},
-    "sway": {"model": "2dof", "braking_decel": 5.0, "velocity_time_constant_s": 0.1},
-    "heave": {"model": "1dof", "reference_limit": 4.0, "braking_time_s": 0.5, "braking_decel": 0.5},
-    "yaw": {
-        "model": "1dof",
-        "reference_limit": 30.0,
-        "braking_time_s": 1.0,
-        "braking_decel": 5.0,
-        "velocity_time_constant_s": 0.3,
-    },
-}
-_AXIS_WEIGHT_DEFAULTS: dict[str, dict[str, Any]] = {
-    "heave": {"position": 0.5, "velocity": 0.2},
-    "yaw": {"position": 0.05, "velocity": 0.0},
-}
-_WASHOUT_AXIS_DEFAULTS: dict[str, dict[str, Any]] = {
-    "heave": {"gain": 0.5, "hp_omega_rad_s": 4.0, "tilt_gain": 0.0},
-    "yaw": {"gain": 0.6, "tilt_gain": 0.0},
-}
 
 
 @dataclass(frozen=True)
@@ -358,19 +239,21 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
     translation = {}
     for axis in TRANSLATION_AXES:
         sec = _section(platform, axis, f"platform.{axis}")
-        _check_keys(sec, set(_TRANSLATION_LIMITS), f"platform.{axis}")
-        v = {k: _value(sec, k, key, f"platform.{axis}") for k, key in _TRANSLATION_LIMITS.items()}
+        _check_keys(sec, set(keys.TRANSLATION_LIMITS), f"platform.{axis}")
+        v = {
+            k: _value(sec, k, key, f"platform.{axis}") for k, key in keys.TRANSLATION_LIMITS.items()
+        }
         translation[axis] = TranslationLimits(v["position"], v["velocity"], v["acceleration"])
     rotation = {}
     for axis in ROTATION_AXES:
         sec = _section(platform, axis, f"platform.{axis}")
-        _check_keys(sec, set(_ROTATION_LIMITS), f"platform.{axis}")
-        v = {k: _value(sec, k, key, f"platform.{axis}") for k, key in _ROTATION_LIMITS.items()}
+        _check_keys(sec, set(keys.ROTATION_LIMITS), f"platform.{axis}")
+        v = {k: _value(sec, k, key, f"platform.{axis}") for k, key in keys.ROTATION_LIMITS.items()}
         rotation[axis] = RotationLimits(v["angle"], v["rate"], v["acceleration"])
 
     sec = _section(data, "mpc", "mpc")
-    _check_keys(sec, set(_MPC), "mpc")
-    mpc = Mpc(**{k: _value(sec, k, key, "mpc") for k, key in _MPC.items()})
+    _check_keys(sec, set(keys.MPC), "mpc")
+    mpc = Mpc(**{k: _value(sec, k, key, "mpc") for k, key in keys.MPC.items()})
     if mpc.control_horizon > mpc.horizon:
         raise ConfigError(
             f"'mpc.control_horizon' = {mpc.control_horizon} must be <= 'mpc.horizon' = "
@@ -393,23 +276,23 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
     for axis in CUEING_AXES:
         where = f"washout.{axis}"
         sec = _section(wo_sec, axis, where)
-        _check_keys(sec, set(_WASHOUT), where)
-        d = _WASHOUT_AXIS_DEFAULTS.get(axis, {})
+        _check_keys(sec, set(keys.WASHOUT), where)
+        d = keys.WASHOUT_AXIS_DEFAULTS.get(axis, {})
         washout[axis] = Washout(
-            **{k: _value(sec, k, key, where, d.get(k)) for k, key in _WASHOUT.items()}
+            **{k: _value(sec, k, key, where, d.get(k)) for k, key in keys.WASHOUT.items()}
         )
 
     sec = _section(data, "supervisor", "supervisor")
-    _check_keys(sec, set(_SUPERVISOR), "supervisor")
+    _check_keys(sec, set(keys.SUPERVISOR), "supervisor")
     supervisor = Supervisor(
-        **{k: _value(sec, k, key, "supervisor") for k, key in _SUPERVISOR.items()}
+        **{k: _value(sec, k, key, "supervisor") for k, key in keys.SUPERVISOR.items()}
     )
     sec = _section(data, "engine", "engine")
-    _check_keys(sec, set(_ENGINE), "engine")
-    engine = Engine(**{k: _value(sec, k, key, "engine") for k, key in _ENGINE.items()})
+    _check_keys(sec, set(keys.ENGINE), "engine")
+    engine = Engine(**{k: _value(sec, k, key, "engine") for k, key in keys.ENGINE.items()})
     sec = _section(data, "service", "service")
-    _check_keys(sec, set(_SERVICE), "service")
-    service = Service(**{k: _value(sec, k, key, "service") for k, key in _SERVICE.items()})
+    _check_keys(sec, set(keys.SERVICE), "service")
+    service = Service(**{k: _value(sec, k, key, "service") for k, key in keys.SERVICE.items()})
     if (
         not service.prefix
         or not service.rig
@@ -437,21 +320,24 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
 
 def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
     where = f"cueing.{axis}"
-    tilt_keys = set(_CUEING_TILT) if axis in TILT_OF_AXIS else set()
-    _check_keys(sec, set(_CUEING_COMMON) | tilt_keys | {"weights"}, where)
-    d = _AXIS_DEFAULTS[axis]
-    v = {k: _value(sec, k, key, where, d.get(k)) for k, key in _CUEING_COMMON.items()}
+    tilt_keys = set(keys.CUEING_TILT) if axis in TILT_OF_AXIS else set()
+    _check_keys(sec, set(keys.CUEING_COMMON) | tilt_keys | {"weights"}, where)
+    d = keys.AXIS_DEFAULTS[axis]
+    v = {k: _value(sec, k, key, where, d.get(k)) for k, key in keys.CUEING_COMMON.items()}
     if axis not in TILT_OF_AXIS and v["model"] == "2dof":
         raise ConfigError(f"'{where}.model' = '2dof' needs a tilt axis; {axis} has none")
     if axis == "yaw":
         v["reference_limit"] = math.radians(v["reference_limit"])
         v["braking_decel"] = math.radians(v["braking_decel"])
-    t = {k: _value(sec, k, key, where) for k, key in _CUEING_TILT.items()}
+    t = {k: _value(sec, k, key, where) for k, key in keys.CUEING_TILT.items()}
     w_sec = _section(sec, "weights", f"{where}.weights")
-    _check_keys(w_sec, set(_WEIGHTS), f"{where}.weights")
-    wd = _AXIS_WEIGHT_DEFAULTS.get(axis, {})
+    _check_keys(w_sec, set(keys.WEIGHTS), f"{where}.weights")
+    wd = keys.AXIS_WEIGHT_DEFAULTS.get(axis, {})
     weights = Weights(
-        **{k: _value(w_sec, k, key, f"{where}.weights", wd.get(k)) for k, key in _WEIGHTS.items()}
+        **{
+            k: _value(w_sec, k, key, f"{where}.weights", wd.get(k))
+            for k, key in keys.WEIGHTS.items()
+        }
     )
     return AxisCueing(
         name=axis,
@@ -511,15 +397,4 @@ def resolve(config: Config | str | Path | None) -> Config:
 
 def schema() -> dict[str, dict[str, Key]]:
     """Every documented section and its keys (used by docs and tests)."""
-    return {
-        "platform.<surge|sway|heave>": _TRANSLATION_LIMITS,
-        "platform.<roll|pitch|yaw>": _ROTATION_LIMITS,
-        "mpc": _MPC,
-        "braking": {"law": Key("table2", doc="table2 | eq14", choices=BRAKING_LAWS)},
-        "cueing.<axis>": {**_CUEING_COMMON, **_CUEING_TILT},
-        "cueing.<axis>.weights": _WEIGHTS,
-        "washout.<axis>": _WASHOUT,
-        "supervisor": _SUPERVISOR,
-        "engine": _ENGINE,
-        "service": _SERVICE,
-    }
+    return keys.schema()

@@ -8,9 +8,9 @@ import time
 from pathlib import Path
 
 from mca_server import config
-from mca_server.axis_table import AxisTable
-from mca_server.build import build_to_file, table_axes
-from mca_server.table_check import tree_stats
+from mca_server.offline.table_builder import build_to_file, table_axes
+from mca_server.table.axis import AxisTable
+from mca_server.table.check import tree_stats
 
 HELP = "build and verify the explicit-MPC region table of a config (one .mcat, all axes)"
 

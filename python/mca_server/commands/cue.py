@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from mca_server.cue import (
+from mca_server.online.cue import (
     ALGORITHMS,
     COMMAND_COLUMNS,
     TICK_RATE_HZ,

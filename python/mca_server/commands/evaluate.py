@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from mca_server import config, evaluate, scenarios
+from mca_server import config
+from mca_server.drives import scenarios
+from mca_server.fidelity import evaluate
 
 HELP = "objective cueing metrics of drives x algorithms x configs (CSV/JSON table)"
 

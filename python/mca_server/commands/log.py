@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from mca_server.log_recover import recover
+from mca_server.log.recover import recover
 
 HELP = "log tools: 'recover' salvages a truncated or corrupt MCAP log"
 

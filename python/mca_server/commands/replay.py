@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from mca_server.replay import replay
+from mca_server.log.replay import replay
 
 HELP = "audit a server log: latency, jitter, late ticks, losses, determinism; re-cue it"
 
@@ -24,7 +24,7 @@ def run(args: argparse.Namespace) -> int:
     recue_table = args.table
     if args.config and not recue_table:
         from mca_server import config as config_mod
-        from mca_server.build import cached_table_path
+        from mca_server.offline.table_builder import cached_table_path
 
         recue_table = str(cached_table_path(config_mod.load(args.config)))
     report = replay(args.log, table=args.log_table, recue_table=recue_table,

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from mca_server import config, evaluate, report, scenarios
+from mca_server import config
+from mca_server.drives import scenarios
+from mca_server.fidelity import evaluate, report
 
 HELP = "HTML report (plots, OMCT Bode, metrics with baselines) of one or more drives"
 

@@ -8,10 +8,10 @@ import time
 import zenoh
 
 from mca_server import config as config_mod
-from mca_server import scenarios
-from mca_server.keys import RigKeys
-from mca_server.sim import load_drive, publish_drive
-from mca_server.zenoh_config import DEFAULT_ENDPOINT, client_config
+from mca_server.drives import scenarios
+from mca_server.service.server.sim import load_drive, publish_drive
+from mca_server.service.server.zenoh_config import DEFAULT_ENDPOINT, client_config
+from mca_server.wire.keys import RigKeys
 
 HELP = "publish a built-in manoeuvre or a CSV drive as vehicle motion over Zenoh"
 

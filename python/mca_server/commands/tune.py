@@ -1,12 +1,14 @@
 """``mca tune``: sweep config keys over the drives, print the Pareto front (fidelity vs
-workspace use). Builds and evaluations are pure jobs on every core (``mca_server.tuning``)."""
+workspace use). Builds and evaluations are pure jobs on every core
+(``mca_server.fidelity.tuning``)."""
 
 from __future__ import annotations
 
 import argparse
 import time
 
-from mca_server import evaluate, scenarios, tuning
+from mca_server.drives import scenarios
+from mca_server.fidelity import evaluate, tuning
 
 HELP = "sweep braking time / weights over the drives; Pareto front of fidelity vs workspace"
 

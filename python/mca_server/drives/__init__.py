@@ -1,0 +1,1 @@
+"""Drives: built-in manoeuvres and the vehicle model that makes them."""

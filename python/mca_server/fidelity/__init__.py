@@ -1,0 +1,1 @@
+"""Cueing fidelity: metrics, perception models, baselines, evaluation, reports, tuning."""

@@ -1,0 +1,232 @@
+"""Baselines run side by side with the explicit MPC.
+
+* ``washout``: the classical washout of the seed's Table 1, in the core
+  (``cue(..., algorithm="washout")``).
+* ``implicit``: an implicit MPC of exactly the same formulation -- the table's own mp-QP
+  ``min ½zᵀHz + (Fθ+f)ᵀz s.t. Az ≤ b + Sθ`` (``AxisTable.mpqp``) solved online with Clarabel
+  at every tick (tight tolerances, then active-set polishing) -- with the same θ
+  construction, box clamp, saturation and integration as the core (``online_ref``). Where θ
+  is outside the mp-QP's feasible set (no QP solution), the explicit law's documented
+  fallback region is used and the tick counted.
+* ``law_agreement``: the explicit and the implicit law evaluated at the *same* θ sequence
+  as the explicit (core) run produced -- θ reconstructed from the core's output rows (state
+  at the tick) and the zero-order-held reference -- and the largest difference of the
+  first move.
+* ``adaptive``: the Nahon-Reid adaptive washout of the seed's eq. (2) (``adaptive.py``).
+* ``optimal``: the Sivan / Telban LQ optimal filter with vestibular models (``optimal.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mca_server.config import Config
+from mca_server.errors import McaError
+from mca_server.fidelity import online_ref
+from mca_server.offline.qp import QpSolver
+from mca_server.table.axis import AxisTable
+
+FloatArray = NDArray[np.float64]
+G_M_S2 = 9.80665
+
+
+def _axis_tables(table_path: str | Path) -> dict[str, AxisTable]:
+    from mca_server.table.view import Table
+
+    t = Table.load(table_path)
+    return {name: t.axis(name) for name in t.axes}
+
+
+class ExplicitLaw:
+    """The explicit law of the table in Python (``AxisTable.locate``: same as the core)."""
+
+    def __init__(self, tables: dict[str, AxisTable]) -> None:
+        self.tables = tables
+
+    def __call__(self, axis: str, theta: FloatArray) -> tuple[FloatArray, bool]:
+        t = self.tables[axis]
+        region, inside = t.locate(theta)
+        return t.law_at(region, theta), inside
+
+
+class ImplicitLaw:
+    """The table's mp-QP solved online by Clarabel (tight tolerances) at each call."""
+
+    def __init__(self, tables: dict[str, AxisTable], polish: bool = True) -> None:
+        self.tables = tables
+        self.polish = polish
+        self.explicit = ExplicitLaw(tables)
+        self.solvers = {a: QpSolver(t.H, t.A, tight=True) for a, t in tables.items()}
+        self.solves = 0
+        self.infeasible = 0
+
+    def solve(self, axis: str, theta: FloatArray, polish: bool | None = None) -> FloatArray | None:
+        """First move of the QP at θ, or None if it has no solution.
+
+        With ``polish`` (default: the instance's setting) Clarabel's interior-point solution
+        is polished as OSQP does: the active set ``{i: λ_i > s_i}`` is read off the
+        solution and the equality-constrained KKT system solved exactly; the polished
+        point is kept only if it is primal feasible and dual feasible (else Clarabel's).
+        Near region boundaries (a constraint almost active) the interior point stops
+        ~1e-7 from the vertex; polishing removes that.
+        """
+        t = self.tables[axis]
+        q = t.F @ theta + t.f
+        b = t.b + t.S @ theta
+        res = self.solvers[axis].solve(q, b)
+        self.solves += 1
+        if not res.optimal:
+            return None
+        z = np.asarray(res.x, dtype=np.float64)
+        if self.polish if polish is None else polish:
+            z = _polish(t.H, q, t.A, b, z, res.multipliers, res.slack)
+        return z[: t.n_u].copy()
+
+    def __call__(self, axis: str, theta: FloatArray) -> tuple[FloatArray, bool]:
+        u = self.solve(axis, theta)
+        if u is None:
+            self.infeasible += 1
+            return self.explicit(axis, theta)[0], False
+        return u, True
+
+
+def _polish(
+    H: FloatArray,
+    q: FloatArray,
+    A: FloatArray,
+    b: FloatArray,
+    z: FloatArray,
+    lam: FloatArray,
+    slack: FloatArray,
+    tol: float = 1e-9,
+) -> FloatArray:
+    """The exact QP optimum on an active set read off an interior-point solution, or ``z``.
+
+    Candidate active sets: ``{λ_i > s_i}``, then ``{s_i ≤ δ}`` for growing δ. A candidate's
+    KKT solution is accepted only if it is primal feasible and its multipliers are ≥ 0 --
+    then, H being positive definite, it *is* the unique optimum (certified, not guessed).
+    """
+    n = H.shape[0]
+    scale = 1.0 + float(np.max(np.abs(b)))
+    candidates = [np.flatnonzero(lam > slack)]
+    candidates += [np.flatnonzero(slack <= d * scale) for d in (1e-8, 1e-6, 1e-4, 1e-2, 3e-2)]
+    seen: set[tuple[int, ...]] = set()
+    for act in candidates:
+        key = tuple(int(i) for i in act)
+        if key in seen or len(act) > n:
+            continue
+        seen.add(key)
+        Aa = A[act]
+        K = np.zeros((n + len(act), n + len(act)))
+        K[:n, :n] = H
+        K[:n, n:] = Aa.T
+        K[n:, :n] = Aa
+        try:
+            sol = np.linalg.solve(K, np.concatenate([-q, b[act]]))
+        except np.linalg.LinAlgError:
+            continue
+        zp, lp = sol[:n], sol[n:]
+        lam_scale = 1.0 + float(np.max(np.abs(lp), initial=0.0))
+        if np.all(A @ zp <= b + tol * scale) and np.all(lp >= -tol * lam_scale):
+            return np.asarray(zp, dtype=np.float64)
+    return z
+
+
+def boxes(tables: dict[str, AxisTable]) -> dict[str, tuple[FloatArray, FloatArray]]:
+    return {a: (t.theta_min, t.theta_max) for a, t in tables.items()}
+
+
+def washout(cfg: Config, vehicle: FloatArray) -> FloatArray:
+    """The core's classical washout (Table 1) on ``vehicle``."""
+    from mca_server.online.cue import cue
+
+    return cue(cfg, vehicle, algorithm="washout")
+
+
+def implicit(
+    cfg: Config,
+    vehicle: FloatArray,
+    table_path: str | Path,
+    stats: online_ref.RunStats | None = None,
+) -> FloatArray:
+    """Closed-loop implicit MPC (Clarabel every tick) on ``vehicle``; 19-column rows."""
+    tables = _axis_tables(table_path)
+    _require_mpc(cfg, tables)
+    return online_ref.run(cfg, vehicle, ImplicitLaw(tables), boxes(tables), stats=stats)
+
+
+def explicit_reference(cfg: Config, vehicle: FloatArray, table_path: str | Path) -> FloatArray:
+    """The Python reference loop with the explicit law (reproduces the core)."""
+    tables = _axis_tables(table_path)
+    _require_mpc(cfg, tables)
+    return online_ref.run(cfg, vehicle, ExplicitLaw(tables), boxes(tables))
+
+
+def _require_mpc(cfg: Config, tables: dict[str, AxisTable]) -> None:
+    missing = [a for a in online_ref.AXES if a not in tables]
+    if missing:
+        raise McaError(
+            f"the implicit-MPC baseline needs an MPC table on every axis; missing {missing}"
+        )
+    del cfg
+
+
+@dataclass
+class Agreement:
+    """Explicit vs implicit first move at the θ sequence of an explicit run."""
+
+    points: int = 0
+    infeasible: int = 0  # θ where the QP has no solution (explicit uses its fallback)
+    max_abs_diff: float = 0.0  # against the polished Clarabel solution
+    max_abs_diff_raw: float = 0.0  # against Clarabel's interior-point solution as returned
+    per_axis: dict[str, float] = field(default_factory=dict)
+
+
+def thetas_of_run(cfg: Config, vehicle: FloatArray, sim: FloatArray, axis: str) -> FloatArray:
+    """θ of every tick of a core run: the state at the tick and the held reference."""
+    from mca_server.fidelity.metrics import resample_vehicle
+
+    g = cfg.mpc.gravity_m_s2
+    veh = resample_vehicle(vehicle, sim[:, 0])
+    if axis == "surge":
+        return np.column_stack([sim[:, 1], sim[:, 7], -sim[:, 5], -sim[:, 14], veh[:, 1]])
+    if axis == "sway":
+        return np.column_stack([sim[:, 2], sim[:, 8], sim[:, 4], sim[:, 13], veh[:, 2]])
+    if axis == "heave":
+        return np.column_stack([sim[:, 3], sim[:, 9], veh[:, 3] - g])
+    return np.column_stack([sim[:, 6], sim[:, 15], veh[:, 6]])
+
+
+def law_agreement(
+    cfg: Config,
+    vehicle: FloatArray,
+    sim: FloatArray,
+    table_path: str | Path,
+    stride: int = 1,
+) -> Agreement:
+    """Largest |u_explicit(θ) − u_implicit(θ)| over the θ of the explicit run ``sim``."""
+    tables = _axis_tables(table_path)
+    law = ImplicitLaw(tables)
+    out = Agreement()
+    for axis, t in tables.items():
+        thetas = thetas_of_run(cfg, vehicle, sim, axis)[::stride]
+        thetas = np.minimum(np.maximum(thetas, t.theta_min), t.theta_max)
+        worst = 0.0
+        for theta in thetas:
+            u_raw = law.solve(axis, theta, polish=False)
+            u_imp = law.solve(axis, theta, polish=True)
+            region, inside = t.locate(theta)
+            if u_imp is None or u_raw is None or not inside:
+                out.infeasible += 1
+                continue
+            u_exp = t.law_at(region, theta)
+            worst = max(worst, float(np.max(np.abs(u_exp - u_imp))))
+            out.max_abs_diff_raw = max(out.max_abs_diff_raw, float(np.max(np.abs(u_exp - u_raw))))
+            out.points += 1
+        out.per_axis[axis] = worst
+        out.max_abs_diff = max(out.max_abs_diff, worst)
+    return out

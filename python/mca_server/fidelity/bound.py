@@ -1,0 +1,128 @@
+"""The best specific-force tracking any cueing algorithm could reach within the platform's
+limits: a lower bound on the RMSE, to judge what is left to gain on a drive.
+
+Per translational axis with tilt coordination (surge with pitch, sway with roll), over the
+whole drive at once and knowing it in advance (no causality), a convex problem solved with
+Clarabel at the 1 kHz tick of the core:
+
+    minimise  Σ_k (a_k + s_k − f_k)²          f = the vehicle's specific force on the axis
+    subject to  v_{k+1} = v_k + a_k·dt,  p_{k+1} = p_k + v_k·dt + a_k·dt²/2,  p_0 = v_0 = 0
+                |a_k| ≤ acceleration, |v_k| ≤ velocity, |p_k| ≤ position   (platform limits)
+                |s_k| ≤ g·sin(angle),  |s_k − s_{k−1}| ≤ g·(rate·dt + accel·dt²/2),  s_{−1} = 0
+
+``a`` is the platform's linear acceleration and ``s = g·sin(tilt)`` the tilt's share of the
+simulator's specific force (``f_sim = a + g·sin(tilt)``, docs/formulation.md). Every motion
+the core can command (double integrators at 1 kHz, |tilt|, |tilt rate| and |tilt
+acceleration| bounded; sin is 1-Lipschitz) satisfies these constraints, so the optimum is a
+lower bound on the RMSE of any algorithm that keeps the limits — the braking condition, the
+perception thresholds and causality only make it worse. ``rmse_sf_bound`` combines the
+surge and sway bounds (the heave error, ≥ 0, is left out, so it stays a lower bound of the
+``rmse_sf`` of ``mca_server.fidelity.metrics``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from mca_server.config import Config
+
+FloatArray = NDArray[np.float64]
+
+# (translation axis, its tilt axis, column of the vehicle input t,ax,ay,az,p,q,r)
+AXES = (("surge", "pitch", 1), ("sway", "roll", 2))
+
+
+@dataclass(frozen=True)
+class AxisLimits:
+    position_m: float
+    velocity_m_s: float
+    acceleration_m_s2: float
+    tilt_force_m_s2: float  # g·sin(max tilt angle)
+    tilt_force_step_m_s2: float  # largest change of g·sin(tilt) in one tick
+
+
+def axis_limits(cfg: Config, axis: str, tilt_axis: str, dt_s: float) -> AxisLimits:
+    lin = cfg.translation[axis]
+    rot = cfg.rotation[tilt_axis]
+    g = cfg.mpc.gravity_m_s2
+    step_rad = rot.rate_rad_s * dt_s + 0.5 * rot.acceleration_rad_s2 * dt_s * dt_s
+    return AxisLimits(
+        lin.position_m,
+        lin.velocity_m_s,
+        lin.acceleration_m_s2,
+        g * math.sin(min(rot.angle_rad, math.pi / 2)),
+        g * step_rad,
+    )
+
+
+def axis_bound(f_m_s2: FloatArray, dt_s: float, lim: AxisLimits) -> float:
+    """The least RMSE of ``a + s`` against ``f`` (one sample per tick) within ``lim``."""
+    f = np.asarray(f_m_s2, dtype=np.float64)
+    n = len(f)
+    if n == 0:
+        return 0.0
+    # variables z = [a (n), s (n), v (n+1), p (n+1)]
+    ia, is_, iv, ip = 0, n, 2 * n, 3 * n + 1
+    nz = 4 * n + 2
+    eye = sp.identity(n, format="csc")
+    # cost: (a + s − f)² = z'Pz/2 + q'z + const, with P = 2·[[I, I], [I, I]] on (a, s)
+    ones = sp.bmat([[eye, eye], [eye, eye]], format="csc") * 2.0
+    P = sp.block_diag([ones, sp.csc_matrix((2 * n + 2, 2 * n + 2))], format="csc")
+    q = np.concatenate([-2.0 * f, -2.0 * f, np.zeros(2 * n + 2)])
+    # equalities: v_{k+1} − v_k − a_k·dt = 0, p_{k+1} − p_k − v_k·dt − a_k·dt²/2 = 0,
+    # v_0 = p_0 = 0
+    k = np.arange(n)
+    rows = np.concatenate([k, k, k, n + k, n + k, n + k, n + k])
+    cols = np.concatenate([iv + k + 1, iv + k, ia + k, ip + k + 1, ip + k, iv + k, ia + k])
+    vals = np.concatenate(
+        [np.ones(n), -np.ones(n), np.full(n, -dt_s), np.ones(n), -np.ones(n),
+         np.full(n, -dt_s), np.full(n, -0.5 * dt_s * dt_s)]
+    )  # fmt: skip
+    dyn = sp.csc_matrix((vals, (rows, cols)), shape=(2 * n, nz))
+    start = sp.csc_matrix(([1.0, 1.0], ([0, 1], [iv, ip])), shape=(2, nz))
+    # inequalities |G z| ≤ h as G z ≤ h and −G z ≤ h
+    sel = sp.identity(nz, format="csc")
+    diff = sp.csc_matrix(
+        (np.concatenate([np.ones(n), -np.ones(n - 1)]),
+         (np.concatenate([k, k[1:]]), np.concatenate([is_ + k, is_ + k[:-1]]))),
+        shape=(n, nz),
+    )  # fmt: skip
+    G = sp.vstack([sel[ia : ia + n], sel[is_ : is_ + n], sel[iv : iv + n + 1],
+                   sel[ip : ip + n + 1], diff], format="csc")  # fmt: skip
+    h = np.concatenate(
+        [np.full(n, lim.acceleration_m_s2), np.full(n, lim.tilt_force_m_s2),
+         np.full(n + 1, lim.velocity_m_s), np.full(n + 1, lim.position_m),
+         np.full(n, lim.tilt_force_step_m_s2)]
+    )  # fmt: skip
+    A = sp.vstack([dyn, start, G, -G], format="csc")
+    b = np.concatenate([np.zeros(2 * n + 2), h, h])
+    cones = [clarabel.ZeroConeT(2 * n + 2), clarabel.NonnegativeConeT(2 * len(h))]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(P, q, A, b, cones, settings)
+    sol = solver.solve()
+    if str(sol.status) not in ("Solved", "AlmostSolved"):
+        raise RuntimeError(f"cue bound: Clarabel ended with {sol.status}")
+    z = np.asarray(sol.x)
+    err = z[ia : ia + n] + z[is_ : is_ + n] - f
+    return float(np.sqrt(np.mean(err * err)))
+
+
+def drive_bound(cfg: Config, vehicle: FloatArray, rate_hz: float = 1000.0) -> dict[str, float]:
+    """``{"surge": .., "sway": .., "rmse_sf_bound": ..}`` for a drive (the input columns
+    t,ax,ay,az,p,q,r at any rate), interpolated onto the tick grid of ``rate_hz``."""
+    dt_s = 1.0 / rate_hz
+    t = vehicle[:, 0]
+    grid = t[0] + dt_s * np.arange(int(np.floor((t[-1] - t[0]) / dt_s + 1e-9)) + 1)
+    out: dict[str, float] = {}
+    for axis, tilt_axis, col in AXES:
+        f = np.interp(grid, t, vehicle[:, col])
+        out[axis] = axis_bound(f, dt_s, axis_limits(cfg, axis, tilt_axis, dt_s))
+    out["rmse_sf_bound"] = math.hypot(out["surge"], out["sway"])
+    return out

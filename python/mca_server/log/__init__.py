@@ -1,0 +1,1 @@
+"""The MCAP log: recorder, reader, recovery, decoding, replay audit."""

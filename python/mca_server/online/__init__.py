@@ -1,0 +1,1 @@
+"""Online cueing of whole drives through the Rust core."""

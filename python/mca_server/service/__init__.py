@@ -1,0 +1,1 @@
+"""The real-time Zenoh service: server, zenoh config, simulator, demo."""

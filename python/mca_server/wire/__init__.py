@@ -1,0 +1,1 @@
+"""The wire protocol v1: CDR messages, key expressions, QoS (docs/protocol.md)."""
