@@ -2,13 +2,16 @@
 PY ?= python3
 export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
-.PHONY: help install demo test lint test-rust test-py bench
+.PHONY: help install deps demo test lint test-rust test-py test-fast test-timing bench
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 
 install:  ## build the Rust core (release) and install mca with its test tools
 	$(PY) -m pip install --quiet -e ".[test]"
+
+deps:  ## what the tests need beyond pip and cargo (clippy, rustfmt, headless chromium)
+	bash tools/setup_test_deps.sh
 
 demo: install  ## the main job: a simulated drive cued over Zenoh, logged to MCAP (out/demo)
 	mca demo --out out/demo
@@ -27,7 +30,14 @@ test-rust:  ## the Rust core's tests (no Python needed)
 test-py:  ## the Python test suite (real Clarabel, real Zenoh, real MCAP)
 	$(PY) -m pytest -q
 
-test: install lint test-rust test-py  ## the whole test suite (what CI runs)
+test-fast:  ## the Python suite without the slow tests (quick feedback while working)
+	$(PY) -m pytest -q -m "not slow and not timing"
+
+test-timing:  ## tests with tight wall-clock thresholds: run alone, on a quiet machine
+	cargo test -p mca_core --locked -- --ignored
+	$(PY) -m pytest -q -m timing
+
+test: install deps lint test-rust test-py  ## the whole test suite, set-up included (what CI runs)
 
 bench:  ## benchmarks: criterion, build vs PPOPT, cueing throughput
 	cargo bench -p mca_core

@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 from scipy import sparse
 
-from mca_server import Table, build, cli, config, table_io
-from mca_server.axis_table import AxisTable
+from mca_server import Table, cli, config
+from mca_server.offline import table_builder as build
+from mca_server.table import file_format as table_io
+from mca_server.table.axis import AxisTable
 
 ROOT = Path(__file__).resolve().parent.parent
 SMALL = ROOT / "tests" / "golden" / "small.toml"
@@ -106,12 +108,6 @@ def test_table_axes_skip_washout_and_off() -> None:
 # ----------------------------------------------------------------------------- real builds
 
 
-@pytest.fixture(autouse=False)
-def needs_builder() -> None:
-    pytest.importorskip("mca_server.builder")  # the mp-QP builder lands in parallel
-
-
-@pytest.mark.usefixtures("needs_builder")
 def test_build_small_in_process_and_check_against_clarabel(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -135,12 +131,11 @@ def test_build_small_in_process_and_check_against_clarabel(
     assert n_feasible > 0
 
 
-@pytest.mark.usefixtures("needs_builder")
 def test_axes_with_the_same_mp_qp_share_one_build(tmp_path: Path) -> None:
     from dataclasses import fields
 
-    from mca_server.builder import build_axis
-    from mca_server.problem import build_problem
+    from mca_server.offline.axis_builder import build_axis
+    from mca_server.offline.problem import build_problem
 
     text = SMALL.read_text()
     for axis, was, now in (("surge", "washout", "1dof"), ("sway", "washout", "1dof")):
@@ -172,7 +167,6 @@ def test_axes_with_the_same_mp_qp_share_one_build(tmp_path: Path) -> None:
     assert not build.same_mp_qp(build_problem(cfg, "surge"), other)
 
 
-@pytest.mark.usefixtures("needs_builder")
 def test_loaded_table_is_bit_identical_to_the_in_memory_build(tmp_path: Path) -> None:
     cfg = config.load(SMALL)
     out = tmp_path / "t.mcat"
@@ -188,7 +182,6 @@ def test_loaded_table_is_bit_identical_to_the_in_memory_build(tmp_path: Path) ->
             assert u.tobytes() == v.tobytes()
 
 
-@pytest.mark.usefixtures("needs_builder")
 def test_build_via_subprocess_quiet(tmp_path: Path) -> None:
     out = tmp_path / "q.mcat"
     run = subprocess.run(
@@ -202,7 +195,6 @@ def test_build_via_subprocess_quiet(tmp_path: Path) -> None:
     assert Table.load(out).axes == ["heave"]
 
 
-@pytest.mark.usefixtures("needs_builder")
 def test_cache_builds_once_and_rebuilds_a_corrupt_entry(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -2,7 +2,9 @@
 every 1 ms on its own absolute grid, placed at a chosen phase of the engine's grid. The
 automatic lock slews the engine's grid until samples arrive ~125 µs before the tick start;
 ``shift_phase`` moves the grid by hand. The tick count always follows the wall clock.
-Assertions are loose: the machine is shared and Python's sleep jitters by tens of µs."""
+Every test here judges wall-clock phase (tens of µs), so the module is ``timing``: it runs in
+``make test-timing`` on a quiet machine, not in the default gate. The lock's logic itself is
+tested deterministically in ``crates/mca_core/src/engine/phase.rs``."""
 
 from __future__ import annotations
 
@@ -20,6 +22,8 @@ G = 9.80665
 PERIOD_NS = 1_000_000
 MAX_SLEW_NS = 20_000
 COL = {name: i for i, name in enumerate(_core.TICK_COLUMNS)}
+
+pytestmark = pytest.mark.timing
 
 
 class Feeder:
@@ -117,7 +121,7 @@ def test_the_lock_pulls_inputs_to_just_before_the_tick() -> None:
     assert status["phase_target_us"] == 125.0
     assert isinstance(status["phase_lead_us"], float)
     # moved by the shortest way from the initial lead to 125 µs (mod 1 ms): its size depends
-    # on how late Python wakes (~50..500 µs here), a few hundred µs either way
+    # on how late Python wakes (tens to hundreds of µs), a few hundred µs either way
     assert 150.0 < abs(float(status["phase_shift_us"])) < 700.0, status["phase_shift_us"]
 
 

@@ -17,11 +17,13 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from mca_server import config, protocol, scenarios
-from mca_server.log_recover import recover
-from mca_server.mcap_decode import DecoderFactory
-from mca_server.recorder import CDR_TOPICS
-from mca_server.replay import replay
+from mca_server import config
+from mca_server.drives import scenarios
+from mca_server.log.decode import DecoderFactory
+from mca_server.log.recorder import CDR_TOPICS
+from mca_server.log.recover import recover
+from mca_server.log.replay import replay
+from mca_server.wire import protocol
 from service_helpers import (
     StatusWatch,
     base_config,
@@ -84,7 +86,20 @@ def _read_all_decoded(log: Path) -> dict[str, list[Any]]:
     return out
 
 
-def test_drive_input_loss_parks_within_limits(tmp_path: Path, table: Path) -> None:
+# Gross bounds for the gate (a loaded machine delays ticks and flushes), tight ones in the
+# ``timing`` run: (log lost at kill -9, ms), (stale detection beyond the timeout, ms).
+KILL_LOSS_MS = [
+    pytest.param(1000.0, id="gross"),
+    pytest.param(150.0, id="tight", marks=pytest.mark.timing),
+]
+STALE_SLACK_MS = [
+    pytest.param(500.0, id="gross"),
+    pytest.param(5.0, id="tight", marks=pytest.mark.timing),
+]
+
+
+@pytest.mark.parametrize("slack_ms", STALE_SLACK_MS)
+def test_drive_input_loss_parks_within_limits(tmp_path: Path, table: Path, slack_ms: float) -> None:
     port, rig = free_port(), f"e2e{os.getpid()}"
     ep = f"tcp/127.0.0.1:{port}"
     cfg_path = write_config(tmp_path, rig)
@@ -136,7 +151,7 @@ def test_drive_input_loss_parks_within_limits(tmp_path: Path, table: Path) -> No
     assert rep["lost_samples"] == 0 and rep["command_seq_gaps"] == 0
     assert rep["limit_violations"] == 0 and rep["commands_finite"]
     assert rep["latency_samples"] == rep["accepted_samples"] > 3000
-    from mca_server.replay import decode
+    from mca_server.log.replay import decode
 
     d = decode(log)
     acc = d.inputs[d.inputs["verdict"] == 0]
@@ -145,7 +160,7 @@ def test_drive_input_loss_parks_within_limits(tmp_path: Path, table: Path) -> No
     parking = ticks[(ticks["state"] == 3) & (ticks["start_ns"] > last_rx)]
     idle_after = ticks[(ticks["state"] == 0) & (ticks["start_ns"] > last_rx)]
     stale_ms = (int(parking["start_ns"][0]) - last_rx) / 1e6
-    assert stale_ms <= SUPERVISOR["stale_timeout_s"] * 1e3 + 5.0, stale_ms
+    assert stale_ms <= SUPERVISOR["stale_timeout_s"] * 1e3 + slack_ms, stale_ms
     park_s = (int(idle_after["start_ns"][0]) - int(parking["start_ns"][0])) / 1e9
     assert park_s <= SUPERVISOR["park_time_s"] + 0.01, park_s
     assert rep["deterministic"] is True, rep.get("determinism")
@@ -163,7 +178,7 @@ def test_estop_fault_reset_and_rejected_samples(tmp_path: Path, table: Path) -> 
     log = tmp_path / "estop.mcap"
     server, _ = start_server(cfg_path, table, log, ep, tmp_path)
     sess = client(ep)
-    from mca_server.service import HOT_QOS
+    from mca_server.wire.qos import HOT_QOS
 
     try:
         status = StatusWatch(sess, f"mca/{rig}/status")
@@ -234,7 +249,10 @@ def test_estop_fault_reset_and_rejected_samples(tmp_path: Path, table: Path) -> 
     assert rep["deterministic"] is True, rep.get("determinism")
 
 
-def test_kill_9_log_recovers_and_restart_is_idle(tmp_path: Path, table: Path) -> None:
+@pytest.mark.parametrize("loss_ms", KILL_LOSS_MS)
+def test_kill_9_log_recovers_and_restart_is_idle(
+    tmp_path: Path, table: Path, loss_ms: float
+) -> None:
     port, rig = free_port(), f"k9{os.getpid()}"
     ep = f"tcp/127.0.0.1:{port}"
     cfg_path = write_config(tmp_path, rig)
@@ -260,7 +278,7 @@ def test_kill_9_log_recovers_and_restart_is_idle(tmp_path: Path, table: Path) ->
         with open(out, "rb") as f:
             last = max(m.log_time for _s, _c, m in make_reader(f).iter_messages(
                 topics=["/platform/command"]))  # fmt: skip
-        assert (killed_ns - last) / 1e6 < 150, "more than ~100 ms of log lost"
+        assert (killed_ns - last) / 1e6 < loss_ms, "more log lost than the bound"
         audit = replay(out, check_determinism=False)
         assert audit["lost_samples"] == 0 and audit["limit_violations"] == 0
         # a restarted server comes up idle, whatever the previous one was doing

@@ -1,0 +1,41 @@
+"""Suite-wide set-up: a private table cache, seeded property tests, the timing marker.
+
+- Every test session builds its tables into a temporary ``$MCA_CACHE_DIR`` (servers started
+  by tests inherit it), never into the user's ``~/.cache/mca``: a stale or foreign table
+  there cannot make a test pass or fail.
+- Hypothesis runs derandomized (the same examples every run) with no example database;
+  ``HYPOTHESIS_PROFILE=fuzz`` (``make fuzz``) runs many more examples, still seeded.
+- ``-m timing`` runs the tests with tight wall-clock thresholds, which the default gate
+  leaves out (``pyproject.toml`` addopts): they need a quiet machine (``make test-timing``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+settings.register_profile(
+    "default", derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.register_profile(
+    "fuzz",
+    derandomize=True,
+    database=None,
+    max_examples=20_000,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+
+_CACHE = tempfile.mkdtemp(prefix="mca-test-cache-")
+os.environ["MCA_CACHE_DIR"] = _CACHE
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_table_cache() -> Iterator[str]:
+    yield _CACHE
+    shutil.rmtree(_CACHE, ignore_errors=True)
