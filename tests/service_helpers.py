@@ -114,7 +114,7 @@ def start_collector(endpoint: str, rig: str, out: Path) -> subprocess.Popen[byte
 def client(endpoint: str) -> Any:
     import zenoh
 
-    from mca_server.service.server.zenoh_config import client_config
+    from mca_server.service.zenoh_config import client_config
 
     return zenoh.open(client_config(endpoint))
 
@@ -129,6 +129,9 @@ def control(
     if r.ok is not None:
         return True, json.loads(r.ok.payload.to_string())
     return False, json.loads(r.err.payload.to_string())
+
+
+MIN_WAIT_S = 30.0
 
 
 class StatusWatch:
@@ -148,7 +151,10 @@ class StatusWatch:
                 self.states.append(st["state"])
 
     def wait_for(self, pred: Any, timeout_s: float = 10.0) -> dict[str, Any]:
-        deadline = time.monotonic() + timeout_s
+        """The first status that meets ``pred``. Not a timing assertion (the log's stamps
+        judge timing): on a loaded machine a condition may take longer than ``timeout_s``,
+        so the wait is at least ``MIN_WAIT_S``."""
+        deadline = time.monotonic() + max(timeout_s, MIN_WAIT_S)
         while time.monotonic() < deadline:
             with self._lock:
                 if self.latest and pred(self.latest):
@@ -160,7 +166,7 @@ class StatusWatch:
 def _collect(endpoint: str, rig: str, out: str) -> None:
     import zenoh
 
-    from mca_server.service.server.zenoh_config import client_config
+    from mca_server.service.zenoh_config import client_config
 
     stop_ev = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop_ev.set())

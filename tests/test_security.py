@@ -119,7 +119,7 @@ def test_zenoh_config_pass_through_and_tuning(tmp_path: Path) -> None:
     """A user's zenoh file is used as is (mode, endpoints, TLS...); mca's latency settings
     are added only where the file does not choose a value; a bad file names itself."""
     from mca_server.errors import ConfigError
-    from mca_server.service.server.zenoh_config import server_config
+    from mca_server.service.zenoh_config import server_config
 
     f = tmp_path / "z.json5"
     f.write_text('{ mode: "router", listen: { endpoints: ["tcp/127.0.0.1:0"] },'

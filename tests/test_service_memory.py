@@ -1,4 +1,4 @@
-"""The server's process memory settings (``mca_server.service.server.process_memory``), each in a child
+"""The server's process memory settings (``mca_server.service.process_memory``), each in a child
 process so that the test runner's own heap and memory are left alone."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ def _run(code: str) -> str:
 
 def test_memory_lock_reports_its_outcome() -> None:
     code = (
-        "from mca_server.service.server.process_memory import lock_memory\n"
+        "from mca_server.service.process_memory import lock_memory\n"
         "print(lock_memory())\n"
         "print(open('/proc/self/status').read())\n"
     )
@@ -34,7 +34,7 @@ def test_memory_lock_reports_its_outcome() -> None:
 # when large blocks are mapped apart, in the [heap] (the main arena) otherwise.
 _PROBE = """
 import ctypes, sys
-from mca_server.service.server.process_memory import tune_malloc
+from mca_server.service.process_memory import tune_malloc
 if sys.argv[1] == "tuned":
     print(tune_malloc())
 else:

@@ -1,9 +1,13 @@
-"""Regenerate the golden table files in tests/golden/, or check them (``--check``).
+"""Regenerate the golden files, or check them (``--check``): the tables in tests/golden/ and
+the Rust core's resolved default config fixture.
 
-    python tools/regen_golden.py            # rewrite tests/golden/*.mcat
+    python tools/regen_golden.py            # rewrite them
     python tools/regen_golden.py --check    # rebuild in memory and compare, exit 1 on a difference
 
-``toy.mcat`` is hand-made (``mca_server.toy_table``) and must be byte-identical.
+``crates/mca_core/tests/data/default_config.json`` is ``config.default().to_dict()``, the
+online config a table built from the defaults carries; it must be byte-identical.
+
+``toy.mcat`` is hand-made (``mca_server.table.toy``) and must be byte-identical.
 ``heave_small.mcat`` is built by the mp-QP builder from ``tests/golden/small.toml``; Clarabel
 and BLAS results can differ in the last bits between machines, so when the bytes differ the
 check compares the content instead (see ``tests/golden/README.md`` for the tolerances).
@@ -12,18 +16,21 @@ check compares the content instead (see ``tests/golden/README.md`` for the toler
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from mca_server import config, table_io
-from mca_server.axis_table import AxisTable
-from mca_server.build import build_table
-from mca_server.toy_table import toy_table
+from mca_server import config
+from mca_server.offline.table_builder import build_table
+from mca_server.table import file_format as table_io
+from mca_server.table.axis import AxisTable
+from mca_server.table.toy import toy_table
 
-GOLDEN = Path(__file__).resolve().parent.parent / "tests" / "golden"
+ROOT = Path(__file__).resolve().parent.parent
+GOLDEN = ROOT / "tests" / "golden"
 SMALL_CONFIG = GOLDEN / "small.toml"
 
 # Tolerances of the content comparison of built (not hand-made) golden tables.
@@ -45,10 +52,15 @@ def _heave_small() -> bytes:
     return table_io.write_bytes(tables, cfg)
 
 
-#: file name -> (builder of its bytes, must the bytes be identical?)
-GOLDEN_FILES: dict[str, tuple[Callable[[], bytes], bool]] = {
-    "toy.mcat": (_toy, True),
-    "heave_small.mcat": (_heave_small, False),
+def _default_config() -> bytes:
+    return (json.dumps(config.default().to_dict(), indent=1) + "\n").encode()
+
+
+#: path -> (builder of its bytes, must the bytes be identical?)
+GOLDEN_FILES: dict[Path, tuple[Callable[[], bytes], bool]] = {
+    GOLDEN / "toy.mcat": (_toy, True),
+    GOLDEN / "heave_small.mcat": (_heave_small, False),
+    ROOT / "crates/mca_core/tests/data/default_config.json": (_default_config, True),
 }
 
 
@@ -110,16 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="compare instead of writing")
     args = parser.parse_args(argv)
     failed = False
-    for name, (make, exact) in GOLDEN_FILES.items():
-        path = GOLDEN / name
-        try:
-            fresh = make()
-        except ModuleNotFoundError as exc:  # the builder is not part of this tree yet
-            if exc.name != "mca_server.builder":
-                raise
-            print(f"{name}: SKIPPED: mca_server.builder is not available")
-            failed = failed or (args.check and path.exists())
-            continue
+    for path, (make, exact) in GOLDEN_FILES.items():
+        name = path.relative_to(ROOT)
+        fresh = make()
         if not args.check:
             path.write_bytes(fresh)
             print(f"wrote {path} ({len(fresh)} bytes)")

@@ -39,9 +39,9 @@ import zenoh
 from mca_server import config
 from mca_server.drives import scenarios
 from mca_server.log.replay import replay
-from mca_server.service.server.sim import publish_drive
-from mca_server.service.server.table_choice import cached_table_for
-from mca_server.service.server.zenoh_config import client_config
+from mca_server.service.sim import publish_drive
+from mca_server.service.table_choice import cached_table_for
+from mca_server.service.zenoh_config import client_config
 from mca_server.wire.keys import RigKeys
 
 

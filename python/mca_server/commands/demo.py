@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from mca_server.service.server.demo import print_summary, run_demo
+from mca_server.service.demo import print_summary, run_demo
 
 HELP = "one command: server + simulated double lane change over Zenoh, MCAP log, audit, plot"
 

@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 from mca_server import config as config_mod
-from mca_server.service.server.server import Server, ServerOptions, serve
-from mca_server.service.server.table_choice import cached_table_for
+from mca_server.service.server import Server, ServerOptions, serve
+from mca_server.service.table_choice import cached_table_for
 
 HELP = "run the real-time cueing server (Zenoh in/out, MCAP log)"
 
@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mca_server.service.server.zenoh_config import listen_config
+    from mca_server.service.zenoh_config import listen_config
 
     cfg = config_mod.resolve(args.config)
     table = Path(args.table) if args.table else cached_table_for(cfg)

@@ -9,8 +9,8 @@ import zenoh
 
 from mca_server import config as config_mod
 from mca_server.drives import scenarios
-from mca_server.service.server.sim import load_drive, publish_drive
-from mca_server.service.server.zenoh_config import DEFAULT_ENDPOINT, client_config
+from mca_server.service.sim import load_drive, publish_drive
+from mca_server.service.zenoh_config import DEFAULT_ENDPOINT, client_config
 from mca_server.wire.keys import RigKeys
 
 HELP = "publish a built-in manoeuvre or a CSV drive as vehicle motion over Zenoh"

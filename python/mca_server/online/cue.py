@@ -5,9 +5,9 @@
     write_command_csv("cued.csv", commands)
 
 The table of a config is built on first use and cached by the config hash
-(``mca_server.offline.table_builder.cached_table_path``), or given with ``table=``. The computation is
-``_core.Cueing.run``: zero-order hold of the input to the tick rate, one Rust tick per row,
-GIL released. CSV rules are in docs/offline-cueing.md.
+(``mca_server.offline.table_builder.cached_table_path``), or given with ``table=``. The
+computation is ``_core.Cueing.run``: zero-order hold of the input to the tick rate, one Rust
+tick per row, GIL released. CSV rules are in docs/offline-cueing.md.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ from mca_server.drives import scenarios
 from mca_server.errors import McaError
 from mca_server.fidelity import metrics
 from mca_server.log.replay import decode, replay
-from mca_server.service.server.zenoh_config import client_config
+from mca_server.service.zenoh_config import client_config
 from mca_server.wire import protocol
 from mca_server.wire.keys import RigKeys
 

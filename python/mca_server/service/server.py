@@ -36,9 +36,9 @@ from mca_server.errors import McaError, ProtocolError
 from mca_server.log.recorder import Recorder
 from mca_server.log.tick_rows import TICK_INDEX, encode_tick
 from mca_server.native import core_hash, native_core
-from mca_server.service.server.process_memory import lock_memory, realtime_threads, tune_malloc
-from mca_server.service.server.table_choice import check_table_matches
-from mca_server.service.server.zenoh_config import server_config
+from mca_server.service.process_memory import lock_memory, realtime_threads, tune_malloc
+from mca_server.service.table_choice import check_table_matches
+from mca_server.service.zenoh_config import server_config
 from mca_server.table.file_format import table_hash
 from mca_server.version import __version__
 from mca_server.wire import protocol
