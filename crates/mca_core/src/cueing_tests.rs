@@ -447,11 +447,12 @@ fn supervisor_cycle_engage_run_stale_park_idle_estop_reset() {
     assert_eq!(c.state(), SupervisorState::Running);
     out = feed(&mut c, 3000, [2.0, 1.0, 10.5]);
     assert!(out.row[col::POS].abs() > 0.05, "moved while running");
-    // Input stops: stale after 30 ms → parking.
+    // Input stops: stale after supervisor.stale_timeout_s → parking.
+    let stale_ticks = (c.config().supervisor.stale_timeout_s / DT).round() as usize;
     let mut prev = None;
-    for k in 0..40 {
+    for k in 0..stale_ticks + 10 {
         c.tick(&mut out);
-        assert_eq!(c.state() == SupervisorState::Parking, k >= 30, "tick {k}");
+        assert_eq!(c.state() == SupervisorState::Parking, k >= stale_ticks, "tick {k}");
         out.check_limits(prev.as_ref(), &limits, DT).unwrap();
         prev = Some(out);
     }
