@@ -1,0 +1,174 @@
+//! Engine tests on the washout (a table without MPC axes): grid, hand-over, queues, errors.
+
+use std::time::Duration;
+
+use super::*;
+use crate::cueing::Algorithm;
+use crate::cueing::Cueing;
+use crate::table::Table;
+use crate::CoreError;
+
+/// A table with no MPC axes and the default online config: enough for the washout.
+fn washout_table() -> Table {
+    Table {
+        format_minor: 0,
+        producer: "test".into(),
+        config_hash: [0; 32],
+        config: serde_json::from_str(include_str!("../../tests/data/default_config.json"))
+            .expect("fixture parses"),
+        axes: Vec::new(),
+    }
+}
+
+fn washout_engine(capacity: usize) -> Engine {
+    let table = washout_table();
+    let cueing = Cueing::new(&table, Algorithm::ClassicalWashout, 1e-3, true).expect("cueing");
+    let config = EngineConfig {
+        queue_capacity: capacity,
+        phase_lock: false,
+        ..EngineConfig::default()
+    };
+    Engine::new(cueing, config).expect("engine")
+}
+
+fn sample(seq: u64) -> VehicleSample {
+    VehicleSample {
+        seq,
+        t_s: seq as f64 * 1e-3,
+        specific_force_m_s2: [0.5, 0.0, 9.80665],
+        angular_rate_rad_s: [0.0; 3],
+    }
+}
+
+#[test]
+fn ticks_on_the_grid_and_loses_no_input() {
+    let engine = washout_engine(4096);
+    engine.start().expect("start");
+    engine.request(ControlRequest::Engage).expect("queued");
+    let t0 = monotonic_ns();
+    let mut seq = 0;
+    let mut records = Vec::new();
+    while monotonic_ns() - t0 < 300_000_000 {
+        seq += 1;
+        assert!(engine.push_input(sample(seq)));
+        if engine.wait(Duration::from_millis(50)) {
+            while let Some(r) = engine.pop_record() {
+                records.push(r);
+            }
+        }
+    }
+    engine.stop().expect("stop");
+    while let Some(r) = engine.pop_record() {
+        records.push(r);
+    }
+    let status = engine.status();
+    assert!(!status.running);
+    assert_eq!(records.len() as u64, status.ticks);
+    assert!(
+        (250..=350).contains(&records.len()),
+        "{} ticks in 0.3 s",
+        records.len()
+    );
+    for (k, w) in records.windows(2).enumerate() {
+        assert_eq!(w[1].info.tick, w[0].info.tick + 1, "tick {k}");
+        if status.resyncs == 0 {
+            assert_eq!(w[1].timing.deadline_ns - w[0].timing.deadline_ns, 1_000_000);
+        }
+        assert!(w[1].timing.start_ns >= w[1].timing.deadline_ns);
+    }
+    let mut seen = Vec::new();
+    let mut states = Vec::new();
+    while let Some(e) = engine.pop_event() {
+        match e {
+            EngineEvent::Input { seq, verdict, .. } => {
+                assert_eq!(verdict, InputVerdict::Accepted);
+                seen.push(seq);
+            }
+            EngineEvent::Request {
+                request, accepted, ..
+            } => {
+                assert_eq!((request, accepted), (ControlRequest::Engage, true));
+            }
+            EngineEvent::State { to, .. } => states.push(to),
+        }
+    }
+    assert_eq!(seen, (1..=seq).collect::<Vec<_>>());
+    assert_eq!(states.first(), Some(&SupervisorState::Engaging));
+    assert_eq!(status.counters.accepted, seq);
+    assert_eq!(
+        status.inputs_dropped + status.records_dropped + status.events_dropped,
+        0
+    );
+    assert_eq!(records.last().map(|r| r.info.input_seq), Some(seq));
+}
+
+#[test]
+fn a_waiting_consumer_wakes_soon_after_the_tick() {
+    let engine = washout_engine(1024);
+    engine.start().expect("start");
+    let mut wake_us = Vec::new();
+    for _ in 0..200 {
+        while engine.pop_record().is_some() {}
+        if engine.wait(Duration::from_millis(100)) {
+            let woke = monotonic_ns();
+            if let Some(r) = engine.pop_record() {
+                wake_us.push(woke.saturating_sub(r.timing.end_ns) as f64 / 1e3);
+            }
+        }
+    }
+    engine.stop().expect("stop");
+    assert!(wake_us.len() > 150);
+    wake_us.sort_by(f64::total_cmp);
+    let p50 = wake_us[wake_us.len() / 2];
+    assert!(p50 < 500.0, "median wake-up {p50} us");
+}
+
+#[test]
+fn full_queues_are_counted_not_waited_for() {
+    let engine = washout_engine(8);
+    for seq in 1..=20 {
+        assert_eq!(engine.push_input(sample(seq)), seq <= 8);
+    }
+    engine.start().expect("start");
+    std::thread::sleep(Duration::from_millis(50));
+    engine.stop().expect("stop");
+    let s = engine.status();
+    assert_eq!(s.inputs_dropped, 12);
+    assert_eq!(engine.pending_records(), 8);
+    assert_eq!(s.records_dropped, s.ticks - 8);
+    assert!(s.ticks > 20);
+}
+
+#[test]
+fn bad_settings_and_double_start_are_errors() {
+    let engine = washout_engine(8);
+    engine.start().expect("start");
+    assert!(matches!(engine.start(), Err(CoreError::InvalidRequest(_))));
+    engine.stop().expect("stop");
+    engine.stop().expect("stop twice is a no-op");
+    let table = washout_table();
+    for config in [
+        EngineConfig {
+            tick_rate_hz: 0.0,
+            ..EngineConfig::default()
+        },
+        EngineConfig {
+            spin_us: 2000.0,
+            ..EngineConfig::default()
+        },
+        EngineConfig {
+            realtime_priority: 100,
+            ..EngineConfig::default()
+        },
+        EngineConfig {
+            queue_capacity: 0,
+            ..EngineConfig::default()
+        },
+    ] {
+        let cueing = Cueing::new(&table, Algorithm::ClassicalWashout, 1e-3, true).expect("cueing");
+        assert!(matches!(
+            Engine::new(cueing, config),
+            Err(CoreError::Config(_))
+        ));
+    }
+}
