@@ -3,6 +3,7 @@
 //! every axis is exercised without a built table.
 
 use super::*;
+use crate::drive::cue_drive;
 use crate::sample::COMMAND_COLUMNS;
 use proptest::prelude::*;
 

@@ -22,6 +22,7 @@
 pub mod braking;
 pub mod config;
 pub mod cueing;
+pub mod drive;
 pub mod engine;
 pub mod error;
 pub mod locate;
@@ -29,6 +30,7 @@ pub mod platform;
 pub mod sample;
 pub mod saturation;
 mod splitmix;
+pub mod step;
 pub mod supervisor;
 pub mod table;
 pub mod tree_build;

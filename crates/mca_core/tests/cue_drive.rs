@@ -3,7 +3,8 @@
 
 mod common;
 
-use mca_core::cueing::{cue_drive, Algorithm};
+use mca_core::cueing::Algorithm;
+use mca_core::drive::cue_drive;
 use mca_core::sample::col;
 
 const G: f64 = 9.80665;

@@ -10,6 +10,7 @@ mod errors;
 mod names;
 mod replay;
 mod rows;
+mod samples;
 mod table;
 mod tree;
 

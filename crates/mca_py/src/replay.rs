@@ -1,18 +1,20 @@
 //! `Cueing.replay`: re-run a logged session tick by tick in one call, GIL released.
 //!
-//! Per tick, as the engine's tick loop: the control requests of that tick (a refusal is
-//! ignored, as the engine only reports it), then every input of that tick (`push_input`,
-//! in row order), then one tick. Arguments are checked before anything runs.
+//! Per tick, through the engine's own step (`mca_core::step`): the control requests of
+//! that tick (a refusal is ignored, as the engine only reports it), then every input of
+//! that tick in row order, then one tick. Arguments are checked before anything runs.
 
-use mca_core::cueing::{Cueing, MAX_DRIVE_TICKS};
+use mca_core::cueing::Cueing;
+use mca_core::drive::MAX_DRIVE_TICKS;
 use mca_core::sample::{InputVerdict, PlatformCommand, TickInfo, VehicleSample};
+use mca_core::step::{step, StepEvents};
 use mca_core::supervisor::ControlRequest;
 use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::cueing::sample_from;
 use crate::errors::input;
 use crate::names;
+use crate::samples::sample_from;
 
 /// Columns of one input row: `[tick, seq, t, ax, ay, az, p, q, r]`.
 pub const INPUT_WIDTH: usize = 9;
@@ -88,28 +90,36 @@ pub struct Last {
     pub verdict: Option<InputVerdict>,
 }
 
-/// Run the plan on `cueing`; the commands, row-major `(n_ticks, 19)`.
+/// Keeps the verdict of the tick's last input (a refused request is ignored: the engine
+/// only reports it as an event).
+struct LastVerdict(Option<InputVerdict>);
+
+impl StepEvents<&VehicleSample> for LastVerdict {
+    fn input(&mut self, _input: &&VehicleSample, verdict: InputVerdict) {
+        self.0 = Some(verdict);
+    }
+}
+
+/// Run the plan on `cueing`, each tick through [`mca_core::step::step`] as in the engine;
+/// the commands, row-major `(n_ticks, 19)`.
 pub fn run(cueing: &mut Cueing, plan: &Plan, last: &mut Last) -> Vec<f64> {
     let mut out = vec![0.0; plan.n_ticks * 19];
     let (mut i_in, mut i_req) = (0, 0);
     for (k, row) in out.chunks_exact_mut(19).enumerate() {
-        while let Some(&(at, req)) = plan.requests.get(i_req) {
-            if at != k {
-                break;
-            }
-            // a refusal is an event in the engine, not an error: ignored here too
-            let _ = cueing.request(req);
-            i_req += 1;
-        }
-        last.verdict = None; // as `step(None)`: no sample in this tick
-        while let Some((at, sample)) = plan.inputs.get(i_in) {
-            if *at != k {
-                break;
-            }
-            last.verdict = Some(cueing.push_input(sample));
-            i_in += 1;
-        }
-        last.info = cueing.tick(&mut last.command);
+        let n_req = plan.requests[i_req..]
+            .iter()
+            .take_while(|(at, _)| *at == k)
+            .count();
+        let n_in = plan.inputs[i_in..]
+            .iter()
+            .take_while(|(at, _)| *at == k)
+            .count();
+        let requests = plan.requests[i_req..i_req + n_req].iter().map(|&(_, r)| r);
+        let inputs = plan.inputs[i_in..i_in + n_in].iter().map(|(_, s)| s);
+        let mut verdict = LastVerdict(None); // as `step(None)` when the tick has no sample
+        last.info = step(cueing, requests, inputs, &mut last.command, &mut verdict);
+        last.verdict = verdict.0;
+        (i_req, i_in) = (i_req + n_req, i_in + n_in);
         row.copy_from_slice(&last.command.row);
     }
     out

@@ -134,6 +134,12 @@ struct Incoming {
     receive_ns: u64,
 }
 
+impl std::borrow::Borrow<VehicleSample> for Incoming {
+    fn borrow(&self) -> &VehicleSample {
+        &self.sample
+    }
+}
+
 /// What happened besides the per-tick record.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum EngineEvent {

@@ -1,5 +1,5 @@
 //! The tick thread: sleep to the deadline, warm, spin, maybe hold for a late input, then
-//! requests → inputs → tick, then hand the record over and move the grid.
+//! requests → inputs → tick ([`crate::step`]), then hand the record over and move the grid.
 //!
 //! Allocation-free after the first lines (priority, clock read): every queue was allocated
 //! in [`super::Engine::new`], and nothing here blocks on a handle.
@@ -10,9 +10,12 @@ use super::input_wait::{InputWait, WaitOutcome};
 use super::os;
 use super::phase::PhaseLock;
 use super::shared::Shared;
+use super::Incoming;
 use super::{EngineEvent, TickRecord, TickTiming, MISSED_TICK_NS, RESYNC_TICKS};
 use crate::cueing::Cueing;
 use crate::sample::{InputVerdict, PlatformCommand};
+use crate::step::{step, StepEvents};
+use crate::supervisor::{ControlRequest, SupervisorState};
 
 /// What moves the tick starts off the plain grid: the phase lock and the input wait.
 pub(super) struct Pacing {
@@ -130,6 +133,45 @@ fn count_timing(shared: &Shared, timing: &TickTiming, period_ns: u64, max: &mut 
     }
 }
 
+/// Turns what a step does into engine events of tick `tick`.
+struct Report<'a> {
+    shared: &'a Shared,
+    tick: u64,
+    /// Receive time of the last accepted input of this tick.
+    new_receive_ns: Option<u64>,
+}
+
+impl StepEvents<Incoming> for Report<'_> {
+    fn request(&mut self, request: ControlRequest, accepted: bool) {
+        self.shared.push_event(EngineEvent::Request {
+            tick: self.tick,
+            request,
+            accepted,
+        });
+    }
+
+    fn input(&mut self, incoming: &Incoming, verdict: InputVerdict) {
+        if matches!(verdict, InputVerdict::Accepted) {
+            self.new_receive_ns = Some(incoming.receive_ns);
+        }
+        self.shared.push_event(EngineEvent::Input {
+            seq: incoming.sample.seq,
+            t_sender_s: incoming.sample.t_s,
+            receive_ns: incoming.receive_ns,
+            tick: self.tick,
+            verdict,
+        });
+    }
+
+    fn state(&mut self, from: SupervisorState, to: SupervisorState) {
+        self.shared.push_event(EngineEvent::State {
+            tick: self.tick,
+            from,
+            to,
+        });
+    }
+}
+
 /// The tick thread's body; returns the cueing state when asked to stop.
 pub(super) fn tick_loop(
     mut cueing: Cueing,
@@ -159,7 +201,6 @@ pub(super) fn tick_loop(
         shift_ns: shared.phase.shift_ns.load(Ordering::Relaxed),
         max_shift_ns: period_ns.min(i64::MAX as u64) as i64 - 1,
     };
-    let mut last_state = cueing.state();
     let mut last_receive_ns: u64 = 0;
     let mut max = Maxima {
         lateness_ns: shared.counters.max_lateness_ns.load(Ordering::Relaxed),
@@ -178,57 +219,27 @@ pub(super) fn tick_loop(
         );
         count_wait(shared, waited);
 
-        // Control requests, in order.
-        while let Some(request) = queues.requests.pop() {
-            let accepted = cueing.request(request).is_ok();
-            shared.push_event(EngineEvent::Request {
-                tick,
-                request,
-                accepted,
-            });
-            let now = cueing.state();
-            if now != last_state {
-                shared.push_event(EngineEvent::State {
-                    tick,
-                    from: last_state,
-                    to: now,
-                });
-                last_state = now;
-            }
-        }
-
-        // Inputs: those present now, in order (a flooding producer cannot stall the tick).
+        // Requests, then the inputs present now, in order (a flooding producer cannot
+        // stall the tick), then the tick.
         let n_inputs = queues.inputs.len();
-        let mut new_receive_ns: Option<u64> = None;
-        for _ in 0..n_inputs {
-            let Some(incoming) = queues.inputs.pop() else {
-                break;
-            };
-            let verdict = cueing.push_input(&incoming.sample);
-            if matches!(verdict, InputVerdict::Accepted) {
-                last_receive_ns = incoming.receive_ns;
-                new_receive_ns = Some(incoming.receive_ns);
-            }
-            shared.push_event(EngineEvent::Input {
-                seq: incoming.sample.seq,
-                t_sender_s: incoming.sample.t_s,
-                receive_ns: incoming.receive_ns,
-                tick,
-                verdict,
-            });
-        }
-
-        wait.observe(n_inputs);
-        let info = cueing.tick(&mut command);
+        let mut report = Report {
+            shared,
+            tick,
+            new_receive_ns: None,
+        };
+        let info = step(
+            &mut cueing,
+            std::iter::from_fn(|| queues.requests.pop()),
+            (0..n_inputs).map_while(|_| queues.inputs.pop()),
+            &mut command,
+            &mut report,
+        );
         let end_ns = os::monotonic_ns();
-        if info.state != last_state {
-            shared.push_event(EngineEvent::State {
-                tick,
-                from: last_state,
-                to: info.state,
-            });
-            last_state = info.state;
+        let new_receive_ns = report.new_receive_ns;
+        if let Some(receive_ns) = new_receive_ns {
+            last_receive_ns = receive_ns;
         }
+        wait.observe(n_inputs);
 
         let timing = TickTiming {
             deadline_ns,

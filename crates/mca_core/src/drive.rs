@@ -1,0 +1,74 @@
+//! Offline cueing of a whole recorded drive at the tick rate (`mca cue`, fidelity runs).
+
+use crate::cueing::{Algorithm, Cueing};
+use crate::sample::{col, Counters, PlatformCommand, VehicleSample};
+use crate::step::{step, NoEvents};
+use crate::table::Table;
+use crate::CoreError;
+
+/// Most ticks `cue_drive` produces (27.7 h at 1 kHz); beyond → error, not an allocation bomb.
+pub const MAX_DRIVE_TICKS: usize = 100_000_000;
+
+/// Offline cueing of a whole drive: vehicle rows `[t, ax, ay, az, p, q, r]` at any rate,
+/// resampled by zero-order hold to the tick rate (at tick time t_k the latest row with
+/// t ≤ t_k is the reference); `out` gets one 19-column row per tick from the first row's t
+/// to the last's. Rows with a non-finite or out-of-range value are rejected and counted
+/// (reference held); `t` must be finite and strictly increasing. Deterministic.
+pub fn cue_drive(
+    table: &Table,
+    algorithm: Algorithm,
+    tick_dt_s: f64,
+    vehicle: &[[f64; 7]],
+    out: &mut Vec<[f64; 19]>,
+) -> Result<Counters, CoreError> {
+    let mut cue = Cueing::new(table, algorithm, tick_dt_s, false)?;
+    let (Some(first), Some(last)) = (vehicle.first(), vehicle.last()) else {
+        return Err(CoreError::InvalidRequest("vehicle: no rows".into()));
+    };
+    for (i, w) in vehicle.windows(2).enumerate() {
+        if w[1][0].partial_cmp(&w[0][0]) != Some(std::cmp::Ordering::Greater) {
+            return Err(CoreError::InvalidRequest(format!(
+                "vehicle row {}: t = {} does not increase (previous {})",
+                i + 1,
+                w[1][0],
+                w[0][0]
+            )));
+        }
+    }
+    let (t0, t1) = (first[0], last[0]);
+    if !(t0.is_finite() && t1.is_finite()) {
+        return Err(CoreError::InvalidRequest("vehicle: t is not finite".into()));
+    }
+    let span = ((t1 - t0) / tick_dt_s + 1e-9).floor();
+    if span >= MAX_DRIVE_TICKS as f64 {
+        return Err(CoreError::InvalidRequest(format!(
+            "vehicle: {span} ticks exceed the maximum {MAX_DRIVE_TICKS}"
+        )));
+    }
+    let n = span as usize + 1;
+    out.clear();
+    out.reserve(n);
+    let mut next = 0;
+    let mut cmd = PlatformCommand::default();
+    for k in 0..n {
+        let t_k = t0 + k as f64 * tick_dt_s;
+        let due = t_k + 1e-9 * tick_dt_s;
+        let first = next;
+        while next < vehicle.len() && vehicle[next][0] <= due {
+            next += 1;
+        }
+        let inputs = (first..next).map(|i| {
+            let v = &vehicle[i];
+            VehicleSample {
+                seq: i as u64 + 1,
+                t_s: v[0],
+                specific_force_m_s2: [v[1], v[2], v[3]],
+                angular_rate_rad_s: [v[4], v[5], v[6]],
+            }
+        });
+        step(&mut cue, [], inputs, &mut cmd, &mut NoEvents);
+        cmd.row[col::T] = t_k;
+        out.push(cmd.row);
+    }
+    Ok(cue.counters())
+}
