@@ -98,9 +98,7 @@ fn synth_axis(name: &str, lo: &[f64], hi: &[f64], law: &[f64]) -> AxisTable {
         leaf_entries: [].into(),
         region_first_rows: [].into(),
     };
-    axis.box_facets_from = axis.trailing_box_facets().into();
-    axis.leaf_entries = axis.candidates().into();
-    axis.region_first_rows = axis.first_rows().into();
+    axis.derive_index();
     axis
 }
 

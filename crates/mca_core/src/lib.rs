@@ -25,16 +25,15 @@ pub mod cueing;
 pub mod drive;
 pub mod engine;
 pub mod error;
+pub mod index;
 pub mod locate;
+pub mod offline;
 pub mod platform;
 pub mod sample;
 pub mod saturation;
-mod splitmix;
 pub mod step;
 pub mod supervisor;
 pub mod table;
-pub mod tree_build;
-pub mod tree_order;
 pub mod washout;
 
 pub use error::CoreError;

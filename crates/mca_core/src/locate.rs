@@ -20,10 +20,9 @@
 //! deterministic across machines. All functions here run on the hot path of the 1 kHz tick:
 //! they allocate nothing and only index arrays whose ranges `table.rs` verified at load time.
 
+use crate::index::Candidate;
+pub use crate::index::INSIDE_TOL;
 use crate::table::AxisTable;
-
-/// Tolerance of the region membership test `a·θ − c ≤ INSIDE_TOL` (same in Python).
-pub const INSIDE_TOL: f64 = 1e-9;
 
 /// Result of a point location.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -89,11 +88,6 @@ macro_rules! with_theta {
 }
 
 impl AxisTable {
-    /// Number of critical regions.
-    pub fn n_regions(&self) -> usize {
-        self.region_facet_offsets.len() - 1
-    }
-
     /// Clamp θ into `[theta_min, theta_max]` in place (step 1). A NaN stays NaN (it is not
     /// silently turned into a number). Allocation-free.
     ///
@@ -249,19 +243,8 @@ impl AxisTable {
 
     /// Every region as a candidate, in index order, without masks (the sequential scan).
     fn all_regions(&self) -> impl Iterator<Item = Candidate> + Clone + '_ {
-        (0..self.n_regions() as u32).map(|r| self.candidate(r, 0))
-    }
-
-    /// Region `r` as a candidate with mask `skip`.
-    pub(crate) fn candidate(&self, r: u32, skip: u64) -> Candidate {
-        let i = r as usize;
-        Candidate {
-            region: r,
-            facets_from: self.region_facet_offsets[i],
-            box_facets_from: self.box_facets_from[i],
-            facets_to: self.region_facet_offsets[i + 1],
-            skip,
-        }
+        (0..self.n_regions() as u32)
+            .map(|r| Candidate::new(r, &self.region_facet_offsets, &self.box_facets_from, 0))
     }
 
     /// The first region of `regions` containing θ, else the first with the least worst
@@ -418,18 +401,6 @@ impl AxisTable {
 /// Candidates per leaf whose pass-1 position is kept for the fallback pass of `scan`
 /// (16 bytes each on the stack).
 const RESUME_SLOTS: usize = 64;
-
-/// A leaf candidate with what its scan needs in one place (derived at load from
-/// `leaf_regions`, `region_facet_offsets`, the trailing box facets and `leaf_facet_skip`):
-/// one load per candidate instead of four.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Candidate {
-    region: u32,
-    facets_from: u32,
-    box_facets_from: u32,
-    facets_to: u32,
-    skip: u64,
-}
 
 /// The facet rows of one region, `[a_0 … a_{n-1}, c]` each, with the mask of those not to
 /// test (bit j: row j).

@@ -11,6 +11,7 @@ use std::sync::Arc;
 
 use serde_json::Value;
 
+use crate::index::{self, Candidate};
 use crate::CoreError;
 
 mod arrays;
@@ -107,7 +108,7 @@ pub struct AxisTable {
     /// the whole cell of the leaf, so it need not be tested for θ in the box (format 1.1).
     pub(crate) leaf_facet_skip: Arc<[u64]>,
     /// Per `leaf_regions` entry, the candidate as the scan reads it (derived at load).
-    pub(crate) leaf_entries: Arc<[crate::locate::Candidate]>,
+    pub(crate) leaf_entries: Arc<[Candidate]>,
     /// Per region, its facet row 0 (zeros without facets): a compact copy (48 B per region
     /// for n = 5) that the scan reads first, so it stays cached (derived at load).
     pub(crate) region_first_rows: Arc<[f64]>,
@@ -391,9 +392,7 @@ impl AxisTable {
         }
         axis.tree_depth = depth;
         axis.max_tests = max_tests;
-        axis.box_facets_from = axis.trailing_box_facets().into();
-        axis.leaf_entries = axis.candidates().into();
-        axis.region_first_rows = axis.first_rows().into();
+        axis.derive_index();
         Ok(axis)
     }
 
@@ -617,61 +616,30 @@ impl AxisTable {
         Ok(())
     }
 
-    /// Per region, the start of its trailing run of facets that every θ inside the box
-    /// satisfies *as computed*: rows with one nonzero coefficient `a_i` (so the left-to-right
-    /// dot product is exactly `a_i·θ_i`, monotone in θ_i) whose value at the far end of the
-    /// box, `a_i·θ_max,i − c` (or at θ_min,i for `a_i < 0`), is at most `INSIDE_TOL`. The
-    /// builder lists such facets last. Requires checked offsets.
-    pub(crate) fn trailing_box_facets(&self) -> Vec<u32> {
-        let n = self.n_theta;
-        let w = n + 1;
-        let implied = |row: &[f64]| -> bool {
-            let mut nonzero = row[..n].iter().enumerate().filter(|(_, a)| **a != 0.0);
-            match (nonzero.next(), nonzero.next()) {
-                (Some((i, &a)), None) => {
-                    let far = if a > 0.0 {
-                        self.theta_max[i]
-                    } else {
-                        self.theta_min[i]
-                    };
-                    a * far - row[n] <= crate::locate::INSIDE_TOL
-                }
-                _ => false,
-            }
-        };
-        (0..self.n_regions())
-            .map(|r| {
-                let lo = self.region_facet_offsets[r] as usize;
-                let mut from = self.region_facet_offsets[r + 1] as usize;
-                while from > lo && implied(&self.facets[(from - 1) * w..from * w]) {
-                    from -= 1;
-                }
-                from as u32
-            })
-            .collect()
+    /// Derive the search index of the point location (module `index`) from the checked
+    /// arrays.
+    pub(crate) fn derive_index(&mut self) {
+        self.box_facets_from = index::trailing_box_facets(
+            &self.theta_min,
+            &self.theta_max,
+            &self.region_facet_offsets,
+            &self.facets,
+        )
+        .into();
+        self.leaf_entries = index::candidates(
+            &self.leaf_regions,
+            &self.leaf_facet_skip,
+            &self.region_facet_offsets,
+            &self.box_facets_from,
+        )
+        .into();
+        self.region_first_rows =
+            index::first_rows(self.n_theta, &self.region_facet_offsets, &self.facets).into();
     }
 
-    /// Facet row 0 of every region (zeros for a region without facets).
-    pub(crate) fn first_rows(&self) -> Vec<f64> {
-        let w = self.n_theta + 1;
-        let mut out = vec![0.0; self.n_regions() * w];
-        for (r, row) in out.chunks_exact_mut(w).enumerate() {
-            let k = self.region_facet_offsets[r] as usize;
-            if self.region_facet_offsets[r + 1] as usize > k {
-                row.copy_from_slice(&self.facets[k * w..(k + 1) * w]);
-            }
-        }
-        out
-    }
-
-    /// The scan's view of every `leaf_regions` entry. Requires checked arrays and
-    /// `box_facets_from`.
-    pub(crate) fn candidates(&self) -> Vec<crate::locate::Candidate> {
-        self.leaf_regions
-            .iter()
-            .enumerate()
-            .map(|(k, &r)| self.candidate(r, self.leaf_facet_skip.get(k).copied().unwrap_or(0)))
-            .collect()
+    /// Number of critical regions.
+    pub fn n_regions(&self) -> usize {
+        self.region_facet_offsets.len() - 1
     }
 
     /// (tree depth, max tests) exactly as `mca_server.table_check.tree_stats`: the deepest
@@ -752,7 +720,7 @@ macro_rules! same_bits_by_eq {
     )*};
 }
 
-same_bits_by_eq!(u32, i32, u64, crate::locate::Candidate);
+same_bits_by_eq!(u32, i32, u64, Candidate);
 
 fn read_u16(b: &[u8], at: usize) -> u16 {
     u16::from_le_bytes([b[at], b[at + 1]])

@@ -1,8 +1,9 @@
 //! `_core.build_tree` and `_core.order_candidates`: the offline tree builder of
-//! `mca_core::tree_build` and the candidate order of `mca_core::tree_order`, GIL released.
+//! `mca_core::offline::tree_build` and the candidate order of
+//! `mca_core::offline::tree_order`, GIL released.
 
-use mca_core::tree_build::{build_tree as build, TreeInput, TreeParams};
-use mca_core::tree_order::{order_candidates as order, OrderInput};
+use mca_core::offline::tree_build::{build_tree as build, TreeInput, TreeParams};
+use mca_core::offline::tree_order::{order_candidates as order, OrderInput};
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };

@@ -21,9 +21,9 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use super::splitmix::uniform_at;
+use super::tree_build::offsets_rise as rises;
 use crate::locate::{AnyTheta, Theta, INSIDE_TOL};
-use crate::splitmix::uniform_at;
-use crate::tree_build::offsets_rise as rises;
 use crate::CoreError;
 
 /// The tree and regions whose candidates are ordered (row-major slices, as stored).
@@ -384,5 +384,4 @@ fn check(x: &OrderInput<'_>) -> Result<(), CoreError> {
 }
 
 #[cfg(test)]
-#[path = "tree_order_tests.rs"]
 mod tests;

@@ -17,7 +17,7 @@
 //! regions are slivers that every hyperplane crosses, and a deeper tree is worth the copies);
 //! nodes of fewer than `min_split` regions, and nodes at `max_depth`, are leaves.
 
-use crate::splitmix::SplitMix64;
+use super::splitmix::SplitMix64;
 use crate::CoreError;
 
 /// Vertices per region used to score candidate hyperplanes (the extremes along half as
@@ -412,5 +412,4 @@ fn too_big() -> CoreError {
 }
 
 #[cfg(test)]
-#[path = "tree_build_tests.rs"]
 mod tests;
