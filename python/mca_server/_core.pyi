@@ -3,7 +3,9 @@
 Hand-written stubs, checked by ``python -m mypy.stubtest mca_server._core``. Errors are the
 classes of ``mca_server.errors``: ``TableError`` (bad table file or path), ``ConfigError``
 (bad metadata config or engine settings), ``InputError`` (bad argument, array shape, sample),
-``StateError`` (request invalid in the current state), ``McaError`` (OS failure).
+``StateError`` (request invalid in the current state), ``BuildError`` (the offline tree
+build failed), ``McaError`` (OS failure, a worker thread panicked). The one mapping place is
+``crates/mca_py/src/errors.rs``.
 """
 
 from collections.abc import Sequence
@@ -59,7 +61,7 @@ def build_tree(
     NDArray[np.uint32],
     NDArray[np.uint32],
 ]:
-    """The point-location tree of regions (``mca_core::tree_build``; offline, GIL released).
+    """The point-location tree of regions (``mca_core::offline::tree_build``; GIL released).
 
     ``facets`` stacks every region's rows ``[a, c]`` (``a·θ ≤ c``), region r owning rows
     ``facet_offsets[r]:facet_offsets[r+1]``; ``vertices`` (``[V, n]``) and
@@ -82,8 +84,8 @@ def order_candidates(
     seed: int,
     threads: int,
 ) -> tuple[NDArray[np.uint32], NDArray[np.uint64], NDArray[np.uint64]]:
-    """Each leaf's candidates sorted by the samples they hold first (``mca_core::tree_order``;
-    offline, GIL released).
+    """Each leaf's candidates sorted by the samples they hold first
+    (``mca_core::offline::tree_order``; offline, GIL released).
 
     ``samples`` seeded θ uniform in ``[theta_min, theta_max]`` descend the tree (left iff
     ``h·θ ≤ c``) and scan their leaf's candidates in the given order; the first containing

@@ -329,7 +329,7 @@ impl Cueing {
         supervised: bool,
     ) -> Result<Cueing, CoreError> {
         if !(tick_dt_s.is_finite() && tick_dt_s > 0.0 && tick_dt_s <= 1.0) {
-            return Err(CoreError::InvalidRequest(format!(
+            return Err(CoreError::BadArgument(format!(
                 "tick_dt_s must be in (0, 1] s, got {tick_dt_s}"
             )));
         }
@@ -385,7 +385,7 @@ impl Cueing {
         verdict
     }
 
-    /// Operator request; invalid transitions → `CoreError::InvalidRequest`.
+    /// Operator request; invalid transitions → `CoreError::Transition`.
     pub fn request(&mut self, req: ControlRequest) -> Result<(), CoreError> {
         let before = self.supervisor.state();
         self.supervisor.request(req, self.tick)?;

@@ -23,11 +23,11 @@ pub fn cue_drive(
 ) -> Result<Counters, CoreError> {
     let mut cue = Cueing::new(table, algorithm, tick_dt_s, false)?;
     let (Some(first), Some(last)) = (vehicle.first(), vehicle.last()) else {
-        return Err(CoreError::InvalidRequest("vehicle: no rows".into()));
+        return Err(CoreError::BadArgument("vehicle: no rows".into()));
     };
     for (i, w) in vehicle.windows(2).enumerate() {
         if w[1][0].partial_cmp(&w[0][0]) != Some(std::cmp::Ordering::Greater) {
-            return Err(CoreError::InvalidRequest(format!(
+            return Err(CoreError::BadArgument(format!(
                 "vehicle row {}: t = {} does not increase (previous {})",
                 i + 1,
                 w[1][0],
@@ -37,11 +37,11 @@ pub fn cue_drive(
     }
     let (t0, t1) = (first[0], last[0]);
     if !(t0.is_finite() && t1.is_finite()) {
-        return Err(CoreError::InvalidRequest("vehicle: t is not finite".into()));
+        return Err(CoreError::BadArgument("vehicle: t is not finite".into()));
     }
     let span = ((t1 - t0) / tick_dt_s + 1e-9).floor();
     if span >= MAX_DRIVE_TICKS as f64 {
-        return Err(CoreError::InvalidRequest(format!(
+        return Err(CoreError::BadArgument(format!(
             "vehicle: {span} ticks exceed the maximum {MAX_DRIVE_TICKS}"
         )));
     }

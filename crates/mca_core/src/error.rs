@@ -1,9 +1,18 @@
 //! The one error type of the core.
 //!
-//! One variant per failure; every message names the file section, field, array or axis at
-//! fault so that a user sees what is wrong without a debugger. The Python bindings map these
-//! onto the `mca_server.errors` tree in one place (table variants → `TableError`,
-//! `Config` → `ConfigError`, `InvalidRequest` → `ValueError`-like errors).
+//! One variant per failure; every message names the file section, field, array, argument
+//! or axis at fault so that a user sees what is wrong without a debugger. The Python
+//! bindings map these onto the `mca_server.errors` tree in one place,
+//! `crates/mca_py/src/errors.rs`:
+//!
+//! | variant | Python |
+//! |---|---|
+//! | the table variants (`BadMagic` … `IndexOutOfRange`, `Io`) | `TableError` |
+//! | `Config` | `ConfigError` |
+//! | `Transition` | `StateError` |
+//! | `BadArgument` | `InputError` |
+//! | `TreeBuild` | `BuildError` |
+//! | `WorkerPanic`, `Engine` | `McaError` |
 
 use std::path::PathBuf;
 
@@ -130,11 +139,30 @@ pub enum CoreError {
     #[error("config: {0}")]
     Config(String),
 
-    /// A request or argument is invalid in the current state (message says which and why).
-    #[error("invalid request: {0}")]
-    InvalidRequest(String),
+    /// A control request the current state does not allow (the supervisor's transition
+    /// table, or `start` on a running engine).
+    #[error("{request} is not allowed in state {state}")]
+    Transition {
+        /// The request, as named in the Python API (`engage`, `park`, `estop`, `reset`,
+        /// `start`).
+        request: &'static str,
+        /// The state it was refused in (`idle`, …, `fault`, or `running` for the engine).
+        state: &'static str,
+    },
 
-    /// The real-time engine could not be configured, started or stopped (message says why).
+    /// A caller's argument is outside its domain; the message names the argument and value.
+    #[error("invalid argument: {0}")]
+    BadArgument(String),
+
+    /// The offline tree build could not produce a valid tree (message says why).
+    #[error("tree build: {0}")]
+    TreeBuild(String),
+
+    /// A worker thread panicked (the named one); its work is lost.
+    #[error("{0} panicked")]
+    WorkerPanic(&'static str),
+
+    /// The real-time engine could not start its thread (message says why).
     #[error("engine: {0}")]
     Engine(String),
 }

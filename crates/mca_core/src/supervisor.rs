@@ -11,7 +11,7 @@
 //! | Fault | Reset | Idle |
 //!
 //! Park while Parking and EStop while Fault are accepted as no-ops (idempotent); every other
-//! request not in the table is `CoreError::InvalidRequest`. A new supervisor comes up Idle
+//! request not in the table is `CoreError::Transition`. A new supervisor comes up Idle
 //! (or Running for unsupervised offline cueing). Time is counted in ticks.
 
 use crate::config::SupervisorParams;
@@ -45,6 +45,32 @@ pub enum ControlRequest {
     EStop,
     /// Fault → Idle.
     Reset,
+}
+
+impl SupervisorState {
+    /// The name of the Python API and the logs: `idle`, `engaging`, `running`, `parking`,
+    /// `fault`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SupervisorState::Idle => "idle",
+            SupervisorState::Engaging => "engaging",
+            SupervisorState::Running => "running",
+            SupervisorState::Parking => "parking",
+            SupervisorState::Fault => "fault",
+        }
+    }
+}
+
+impl ControlRequest {
+    /// The name of the Python API and the logs: `engage`, `park`, `estop`, `reset`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControlRequest::Engage => "engage",
+            ControlRequest::Park => "park",
+            ControlRequest::EStop => "estop",
+            ControlRequest::Reset => "reset",
+        }
+    }
 }
 
 /// The state machine and its timers.
@@ -114,9 +140,10 @@ impl Supervisor {
                 self.enter(S::Idle, tick);
                 Ok(())
             }
-            (r, s) => Err(CoreError::InvalidRequest(format!(
-                "{r:?} is not allowed in state {s:?}"
-            ))),
+            (r, s) => Err(CoreError::Transition {
+                request: r.name(),
+                state: s.name(),
+            }),
         }
     }
 
@@ -253,6 +280,6 @@ mod tests {
         assert!(s.request(R::Engage, 0).is_err());
         assert!(s.request(R::Reset, 0).is_err());
         let msg = s.request(R::Reset, 0).unwrap_err().to_string();
-        assert!(msg.contains("Reset") && msg.contains("Engaging"), "{msg}");
+        assert!(msg.contains("reset") && msg.contains("engaging"), "{msg}");
     }
 }

@@ -7,7 +7,6 @@ use mca_core::cueing::{Algorithm, Cueing};
 use mca_core::drive::cue_drive;
 use mca_core::sample::{InputVerdict, PlatformCommand, TickInfo};
 use mca_core::table::Table;
-use mca_core::CoreError;
 use numpy::ndarray::Array2;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -105,11 +104,7 @@ impl PyCueing {
                 let mut out: Vec<[f64; 19]> = Vec::new(); // cue_drive reserves the exact size
                 cue_drive(table, algorithm, dt_s, &rows_in, &mut out).map(|_| out)
             })
-            .map_err(|e| match e {
-                // cue_drive reports a malformed drive (t not increasing, too long) this way.
-                CoreError::InvalidRequest(msg) => input(msg),
-                other => to_py(other),
-            })?;
+            .map_err(to_py)?;
         let m = out.len();
         let flat = out.into_flattened();
         let arr = Array2::from_shape_vec((m, 19), flat).map_err(|e| input(e.to_string()))?;

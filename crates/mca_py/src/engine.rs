@@ -102,9 +102,7 @@ impl PyEngine {
     /// Move the deadline grid by `delta_ns` (positive = later), applied at the next tick;
     /// InputError unless |delta_ns| < period.
     fn shift_phase(&self, delta_ns: i64) -> PyResult<()> {
-        self.engine
-            .shift_phase(delta_ns)
-            .map_err(|e| input(e.to_string()))
+        self.engine.shift_phase(delta_ns).map_err(to_py)
     }
 
     /// A control request, applied at the next tick (verdict as an event); when stopped,

@@ -13,6 +13,7 @@ import_exception!(mca_server.errors, TableError);
 import_exception!(mca_server.errors, ConfigError);
 import_exception!(mca_server.errors, InputError);
 import_exception!(mca_server.errors, StateError);
+import_exception!(mca_server.errors, BuildError);
 
 /// Map a core error onto the Python exception tree (message kept verbatim).
 pub fn to_py(err: CoreError) -> PyErr {
@@ -29,13 +30,26 @@ pub fn to_py_at(err: CoreError, path: &std::path::Path) -> PyErr {
     with_message(err, msg)
 }
 
+/// Every variant by name, so that a new one must be given its class here.
 fn with_message(err: CoreError, msg: String) -> PyErr {
     match err {
+        CoreError::BadMagic { .. }
+        | CoreError::UnsupportedVersion { .. }
+        | CoreError::Truncated { .. }
+        | CoreError::TrailingBytes { .. }
+        | CoreError::CrcMismatch { .. }
+        | CoreError::BadHeader { .. }
+        | CoreError::BadMetadata(_)
+        | CoreError::MissingArray { .. }
+        | CoreError::BadArray { .. }
+        | CoreError::NonFinite { .. }
+        | CoreError::IndexOutOfRange { .. }
+        | CoreError::Io { .. } => TableError::new_err(msg),
         CoreError::Config(_) => ConfigError::new_err(msg),
-        CoreError::InvalidRequest(_) => StateError::new_err(msg),
-        CoreError::Engine(_) => McaError::new_err(msg),
-        // Everything else is about the table file: its bytes, metadata, arrays or path.
-        _ => TableError::new_err(msg),
+        CoreError::Transition { .. } => StateError::new_err(msg),
+        CoreError::BadArgument(_) => InputError::new_err(msg),
+        CoreError::TreeBuild(_) => BuildError::new_err(msg),
+        CoreError::WorkerPanic(_) | CoreError::Engine(_) => McaError::new_err(msg),
     }
 }
 

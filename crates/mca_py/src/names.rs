@@ -30,22 +30,11 @@ pub fn request(name: &str) -> PyResult<ControlRequest> {
 }
 
 pub fn request_name(req: ControlRequest) -> &'static str {
-    match req {
-        ControlRequest::Engage => "engage",
-        ControlRequest::Park => "park",
-        ControlRequest::EStop => "estop",
-        ControlRequest::Reset => "reset",
-    }
+    req.name()
 }
 
 pub fn state(state: SupervisorState) -> &'static str {
-    match state {
-        SupervisorState::Idle => "idle",
-        SupervisorState::Engaging => "engaging",
-        SupervisorState::Running => "running",
-        SupervisorState::Parking => "parking",
-        SupervisorState::Fault => "fault",
-    }
+    state.name()
 }
 
 /// (`"accepted"` | `"rejected"`, reason or None).

@@ -9,7 +9,7 @@ use numpy::{
 };
 use pyo3::prelude::*;
 
-use crate::errors::input;
+use crate::errors::{input, to_py};
 
 /// `(tree_hyperplanes [n_nodes, n+1], tree_children [n_nodes, 2] int32, leaf_offsets,
 /// leaf_regions, leaf_depths)` as numpy arrays.
@@ -71,9 +71,7 @@ pub fn build_tree<'py>(
         big_node,
         big_dup_limit,
     };
-    let tree = py
-        .detach(|| build(&x, &p))
-        .map_err(|e| input(e.to_string()))?;
+    let tree = py.detach(|| build(&x, &p)).map_err(to_py)?;
     let n_nodes = tree.children.len() / 2;
     Ok((
         PyArray1::from_vec(py, tree.hyperplanes).reshape([n_nodes, width])?,
@@ -136,7 +134,7 @@ pub fn order_candidates<'py>(
         .map_err(|_| input(format!("order_candidates: samples {samples} > 2^32 - 1")))?;
     let o = py
         .detach(|| order(&x, samples, seed, threads))
-        .map_err(|e| input(e.to_string()))?;
+        .map_err(to_py)?;
     Ok((
         PyArray1::from_vec(py, o.leaf_regions),
         PyArray1::from_vec(py, o.hits),

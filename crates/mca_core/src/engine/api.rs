@@ -101,9 +101,10 @@ impl Engine {
     pub fn start(&self) -> Result<(), CoreError> {
         let mut handle_slot = lock(&self.handle);
         let Some(cueing) = lock(&self.idle).take() else {
-            return Err(CoreError::InvalidRequest(
-                "engine: start while already running".into(),
-            ));
+            return Err(CoreError::Transition {
+                request: "start",
+                state: "running",
+            });
         };
         self.shared.control.stop.store(false, Ordering::SeqCst);
         self.shared.control.running.store(true, Ordering::SeqCst);
@@ -154,7 +155,7 @@ impl Engine {
                 *lock(&self.idle) = Some(cueing);
                 Ok(())
             }
-            Err(_) => Err(CoreError::Engine("the tick thread panicked".into())),
+            Err(_) => Err(CoreError::WorkerPanic("the tick thread")),
         }
     }
 
@@ -197,7 +198,7 @@ impl Engine {
     /// With the phase lock on, the lock pulls the phase back to its target afterwards.
     pub fn shift_phase(&self, delta_ns: i64) -> Result<(), CoreError> {
         if delta_ns.unsigned_abs() >= self.period_ns {
-            return Err(CoreError::InvalidRequest(format!(
+            return Err(CoreError::BadArgument(format!(
                 "engine: |shift_phase delta| must be < the period ({} ns), got {delta_ns}",
                 self.period_ns
             )));

@@ -143,7 +143,7 @@ fn full_queues_are_counted_not_waited_for() {
 fn bad_settings_and_double_start_are_errors() {
     let engine = washout_engine(8);
     engine.start().expect("start");
-    assert!(matches!(engine.start(), Err(CoreError::InvalidRequest(_))));
+    assert!(matches!(engine.start(), Err(CoreError::Transition { .. })));
     engine.stop().expect("stop");
     engine.stop().expect("stop twice is a no-op");
     let table = washout_table();

@@ -85,7 +85,7 @@ pub fn build_tree(input: &TreeInput<'_>, params: &TreeParams) -> Result<BuiltTre
 }
 
 fn check(x: &TreeInput<'_>, p: &TreeParams) -> Result<(), CoreError> {
-    let bad = |why: String| Err(CoreError::InvalidRequest(format!("build_tree: {why}")));
+    let bad = |why: String| Err(CoreError::BadArgument(format!("build_tree: {why}")));
     let n = x.n_theta;
     if n == 0 {
         return bad("n_theta must be at least 1".into());
@@ -408,7 +408,7 @@ fn to_u32(k: usize) -> Result<u32, CoreError> {
 }
 
 fn too_big() -> CoreError {
-    CoreError::InvalidRequest("build_tree: the tree outgrew 32-bit indices".into())
+    CoreError::TreeBuild("the tree outgrew 32-bit indices".into())
 }
 
 #[cfg(test)]

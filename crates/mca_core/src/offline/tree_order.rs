@@ -120,7 +120,7 @@ fn leaves_of_samples(
         join_all(workers.collect())
     })?;
     if cycles.iter().sum::<usize>() > 0 {
-        return Err(CoreError::InvalidRequest(
+        return Err(CoreError::BadArgument(
             "order_candidates: the tree has a cycle (a descent visited more nodes than exist)"
                 .into(),
         ));
@@ -188,7 +188,7 @@ fn join_all<T>(workers: Vec<std::thread::ScopedJoinHandle<'_, T>>) -> Result<Vec
         .into_iter()
         .map(|w| w.join())
         .collect::<Result<_, _>>()
-        .map_err(|_| CoreError::InvalidRequest("order_candidates: a worker thread panicked".into()))
+        .map_err(|_| CoreError::WorkerPanic("an order_candidates worker thread"))
 }
 
 /// One leaf's new candidate order, its hits, and the rejects its samples counted.
@@ -313,11 +313,7 @@ fn leaf_of(x: &OrderInput<'_>, theta: &[f64]) -> Option<usize> {
 }
 
 fn check(x: &OrderInput<'_>) -> Result<(), CoreError> {
-    let bad = |why: String| {
-        Err(CoreError::InvalidRequest(format!(
-            "order_candidates: {why}"
-        )))
-    };
+    let bad = |why: String| Err(CoreError::BadArgument(format!("order_candidates: {why}")));
     let n = x.n_theta;
     let w = n + 1;
     if n == 0 {
