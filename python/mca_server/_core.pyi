@@ -210,7 +210,7 @@ class Engine:
     lock-free queues of ``queue_capacity``; the tick never blocks or allocates.
 
     ``phase_lock=True``: the grid slews by at most 20 µs per tick until the latest input
-    arrives ``phase_target_us`` (default 125 µs; ConfigError unless below the period) before
+    arrives ``phase_target_us`` (default 300 µs; ConfigError unless below the period) before
     the tick deadline (circular mean of deadline − receive time over ~16 inputs); without
     inputs for 100 ticks it holds the grid. State in ``status()``.
 
@@ -231,7 +231,7 @@ class Engine:
         queue_capacity: int = 65536,
         supervised: bool = True,
         phase_lock: bool = True,
-        phase_target_us: float = 125.0,
+        phase_target_us: float = 300.0,
         input_wait_us: float = 300.0,
     ) -> Self: ...
     def start(self) -> None:

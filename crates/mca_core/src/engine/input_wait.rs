@@ -17,7 +17,7 @@
 /// Ticks over which the input rate is judged.
 pub const WINDOW: usize = 16;
 
-/// Default wait (ns).
+/// Default wait (ns): the config's `engine.input_wait_us` default (`mca_server/config.py`).
 pub const DEFAULT_WAIT_NS: u64 = 300_000;
 
 /// The wait's state, owned by the tick thread.

@@ -18,7 +18,7 @@
 //! - **events** (tick → consumer): input verdicts, request verdicts, state changes.
 //!
 //! **Phase**: with `phase_lock` the grid slews (≤ 20 µs per tick) until inputs arrive
-//! ~125 µs before the tick deadline (see [`phase`]); [`Engine::shift_phase`] moves it by hand.
+//! `phase_target_ns` before the tick deadline (see [`phase`]); [`Engine::shift_phase`] moves it by hand.
 //! With `input_wait_ns` a tick whose sample is due but late holds its start for it, at most
 //! that long ([`input_wait`]).
 //!

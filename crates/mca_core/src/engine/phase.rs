@@ -16,8 +16,9 @@
 //! [`HOLD_TICKS`] ticks the lock holds: the grid stays where it is. Plain integer
 //! arithmetic, no allocation.
 
-/// Where the lock puts the latest sample by default: this long before the tick deadline (ns).
-pub const DEFAULT_TARGET_LEAD_NS: u64 = 125_000;
+/// Where the lock puts the latest sample by default: this long before the tick deadline (ns),
+/// the config's `engine.phase_target_us` default (`mca_server/config.py`).
+pub const DEFAULT_TARGET_LEAD_NS: u64 = 300_000;
 /// Largest grid move per tick made by the lock (ns).
 pub const MAX_SLEW_NS: i64 = 20_000;
 /// Within this of the target the lock reports `Locked` and stops slewing (ns).
