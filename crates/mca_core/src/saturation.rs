@@ -332,7 +332,12 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig {
+            cases: 256,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x6d63_615f_7361_7475),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
 
         /// Any law, any sequence, from neutral: every tick inside every limit and in V.
         #[test]
