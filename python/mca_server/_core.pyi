@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "COMMAND_COLUMNS",
+    "TABLE_ARRAYS",
     "TICK_COLUMNS",
     "Cueing",
     "Engine",
@@ -37,6 +38,9 @@ COMMAND_COLUMNS: tuple[str, ...]
 #: compute_us, state (0..4), input_seq, input_receive_ns, region_{surge,sway,heave,yaw},
 #: inside_mask (bit per axis), bound_{surge,sway,heave,yaw}, tilt_bound_{surge,sway}.
 TICK_COLUMNS: tuple[str, ...]
+#: Every array of a table axis as the Rust reader defines it, in file order:
+#: ``(name, dtype, required)`` with dtype ``f64`` | ``u32`` | ``i32`` | ``u64``.
+TABLE_ARRAYS: tuple[tuple[str, str, bool], ...]
 
 def monotonic_ns() -> int:
     """``CLOCK_MONOTONIC`` in ns, the clock of ``time.monotonic_ns()`` on Linux."""

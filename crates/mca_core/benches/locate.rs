@@ -181,7 +181,7 @@ fn report_axis(ax: &AxisTable, points: &[f64], synthetic: bool) {
     println!(
         "\naxis {} ({}): {} regions, {} nodes, {} leaves, tree depth {}, max_tests {}, n_theta {}, n_u {}",
         ax.name,
-        ax.model,
+        ax.model.name(),
         ax.n_regions(),
         ax.n_nodes(),
         ax.n_leaves(),

@@ -70,7 +70,7 @@ pub fn eq14_bounds(x: f64, v: f64, p: &BrakingParams) -> (f64, f64) {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Eq14 {
     /// ω_n (rad/s).
-    pub omega_n: f64,
+    pub omega_n_rad_s: f64,
     /// ξ.
     pub xi: f64,
 }
@@ -79,7 +79,7 @@ impl Eq14 {
     /// From T, c_v, c_u.
     pub fn new(braking_time_s: f64, c_v: f64, c_u: f64) -> Eq14 {
         Eq14 {
-            omega_n: (2.0 / (c_u * braking_time_s * braking_time_s)).sqrt(),
+            omega_n_rad_s: (2.0 / (c_u * braking_time_s * braking_time_s)).sqrt(),
             xi: c_v / (2.0 * c_u).sqrt(),
         }
     }
@@ -92,7 +92,7 @@ impl Eq14 {
     /// series C = 1 + β²t²/2, S = t(1 + β²t²/6) when |β²|t² is tiny — one formula for every ξ,
     /// without the division by k1 − k2 that breaks down at ξ = 1. u = ë = −2σė − ω²e.
     pub fn response(&self, t_s: f64, x0: f64, v0: f64, x_max: f64) -> (f64, f64, f64) {
-        let w = self.omega_n;
+        let w = self.omega_n_rad_s;
         let sigma = self.xi * w;
         let beta2 = w * w * (self.xi * self.xi - 1.0);
         let bt2 = beta2 * t_s * t_s;
@@ -117,7 +117,7 @@ impl Eq14 {
         if self.xi <= 1.0 {
             return None;
         }
-        let (w, xi) = (self.omega_n, self.xi);
+        let (w, xi) = (self.omega_n_rad_s, self.xi);
         let r = (1.0 - 1.0 / (xi * xi)).sqrt();
         let (k1, k2) = (1.0 - r, 1.0 + r);
         let a = |k: f64| {
@@ -130,7 +130,7 @@ impl Eq14 {
     /// u(t) of eq. (14) written as the seed does (ξ > 1 only).
     pub fn seed_accel(&self, t_s: f64, x0: f64, v0: f64, x_max: f64) -> Option<f64> {
         let (k1, k2, a1, a2) = self.seed_coefficients(x0, v0, x_max)?;
-        let sw = self.xi * self.omega_n;
+        let sw = self.xi * self.omega_n_rad_s;
         Some(a1 * (-k1 * sw * t_s).exp() - a2 * (-k2 * sw * t_s).exp())
     }
 }

@@ -92,10 +92,10 @@ pub struct AxisCueing {
     pub model: AxisModel,
     /// T of the braking law (s).
     pub braking_time_s: f64,
-    /// Parameter-box half width of the reference (m/s², yaw rad/s).
-    pub reference_limit: f64,
-    /// u_thd of table 2 (m/s², yaw rad/s²).
-    pub braking_decel: f64,
+    /// Parameter-box half width of the reference (m/s²; rad/s for yaw).
+    pub reference_limit_m_s2: f64,
+    /// u_thd of table 2 (m/s²; rad/s² for yaw).
+    pub braking_decel_m_s2: f64,
     /// T_v of the velocity-limit law (s).
     pub velocity_time_constant_s: f64,
     /// T of the tilt braking law (s).
@@ -260,8 +260,8 @@ fn axis_cueing(root: &Value, axis: &str) -> Result<AxisCueing, CoreError> {
     Ok(AxisCueing {
         model,
         braking_time_s: positive(root, &key("braking_time_s"))?,
-        reference_limit: positive(root, &key("reference_limit"))?,
-        braking_decel: positive(root, &key("braking_decel"))?,
+        reference_limit_m_s2: positive(root, &key("reference_limit"))?,
+        braking_decel_m_s2: positive(root, &key("braking_decel"))?,
         velocity_time_constant_s: positive(root, &key("velocity_time_constant_s"))?,
         tilt_braking_time_s: positive(root, &key("tilt_braking_time_s"))?,
         tilt_braking_decel_rad_s2: positive(root, &key("tilt_braking_decel_rad_s2"))?,

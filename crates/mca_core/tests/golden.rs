@@ -21,7 +21,11 @@ fn toy_table_loads_with_the_documented_structure() {
     assert_eq!(table.axes.len(), 1);
     let ax = table.axis("yaw").expect("axis yaw");
     assert_eq!(
-        (ax.model.as_str(), ax.tracked.as_str(), ax.tilt.as_deref()),
+        (
+            ax.model.name(),
+            ax.tracked.name(),
+            ax.tilt.map(|t| t.name())
+        ),
         ("1dof", "rate", None)
     );
     assert_eq!((ax.n_theta, ax.n_u, ax.n_z), (1, 1, 1));
@@ -96,7 +100,7 @@ fn heave_small_law_equals_the_exact_qp_solution() {
     assert_eq!(table.axes.len(), 1);
     let ax = table.axis("heave").expect("axis heave");
     assert_eq!(
-        (ax.model.as_str(), ax.tracked.as_str()),
+        (ax.model.name(), ax.tracked.name()),
         ("1dof", "specific_force")
     );
     assert_eq!((ax.horizon, ax.control_horizon), (3, 1)); // small.toml

@@ -99,8 +99,8 @@ fn round_trip_keeps_every_field_and_array() {
     assert!(table.axis("yaw").is_none());
     for src in [&s, &h] {
         let ax = table.axis(&src.name).expect("axis present");
-        assert_eq!(ax.model, src.model);
-        assert_eq!(ax.tilt, src.tilt);
+        assert_eq!(ax.model.name(), src.model);
+        assert_eq!(ax.tilt.map(|t| t.name()), src.tilt.as_deref());
         assert_eq!(ax.tilt_sign, src.tilt_sign);
         assert_eq!(ax.sample_time_s, src.sample_time_s);
         assert_eq!((ax.horizon, ax.control_horizon), (5, 2));

@@ -28,6 +28,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         PyTuple::new(m.py(), mca_core::sample::COMMAND_COLUMNS)?,
     )?;
     m.add("TICK_COLUMNS", PyTuple::new(m.py(), rows::TICK_COLUMNS)?)?;
+    let arrays = mca_core::table::TABLE_ARRAYS.map(|a| (a.name, a.dtype, a.required));
+    m.add("TABLE_ARRAYS", PyTuple::new(m.py(), arrays)?)?;
     m.add_function(wrap_pyfunction!(monotonic_ns, m)?)?;
     m.add_function(wrap_pyfunction!(tree::build_tree, m)?)?;
     m.add_function(wrap_pyfunction!(tree::order_candidates, m)?)?;

@@ -25,27 +25,50 @@ fn words<const N: usize, T>(raw: &[u8], from_le: fn([u8; N]) -> T) -> Vec<T> {
         .collect()
 }
 
-/// Every array of an axis with its dtype; the last, `leaf_facet_skip` (format 1.1), may be
-/// absent.
-const ARRAYS: [(&str, &str); 18] = [
-    ("H", "f64"),
-    ("F", "f64"),
-    ("f", "f64"),
-    ("A", "f64"),
-    ("b", "f64"),
-    ("S", "f64"),
-    ("theta_min", "f64"),
-    ("theta_max", "f64"),
-    ("region_facet_offsets", "u32"),
-    ("facets", "f64"),
-    ("laws", "f64"),
-    ("region_active_offsets", "u32"),
-    ("active", "u32"),
-    ("tree_hyperplanes", "f64"),
-    ("tree_children", "i32"),
-    ("leaf_offsets", "u32"),
-    ("leaf_regions", "u32"),
-    ("leaf_facet_skip", "u64"),
+/// One array of an axis as the format defines it (docs/table-format.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ArraySpec {
+    /// The key in the axis's `arrays` metadata.
+    pub name: &'static str,
+    /// `f64`, `u32`, `i32` or `u64` (little-endian).
+    pub dtype: &'static str,
+    /// False: a reader accepts it as absent (then empty); added in a later minor version.
+    pub required: bool,
+}
+
+const fn required(name: &'static str, dtype: &'static str) -> ArraySpec {
+    ArraySpec {
+        name,
+        dtype,
+        required: true,
+    }
+}
+
+/// Every array of an axis, in file order; `leaf_facet_skip` (format 1.1) may be absent.
+/// Exported to Python as `_core.TABLE_ARRAYS` and tested against the Python reader's list.
+pub const TABLE_ARRAYS: [ArraySpec; 18] = [
+    required("H", "f64"),
+    required("F", "f64"),
+    required("f", "f64"),
+    required("A", "f64"),
+    required("b", "f64"),
+    required("S", "f64"),
+    required("theta_min", "f64"),
+    required("theta_max", "f64"),
+    required("region_facet_offsets", "u32"),
+    required("facets", "f64"),
+    required("laws", "f64"),
+    required("region_active_offsets", "u32"),
+    required("active", "u32"),
+    required("tree_hyperplanes", "f64"),
+    required("tree_children", "i32"),
+    required("leaf_offsets", "u32"),
+    required("leaf_regions", "u32"),
+    ArraySpec {
+        name: "leaf_facet_skip",
+        dtype: "u64",
+        required: false,
+    },
 ];
 
 impl<'a> ArrayReader<'a> {
@@ -136,6 +159,7 @@ impl<'a> ArrayReader<'a> {
 
     /// An array that may be absent (an empty vector then).
     pub(super) fn optional_u64s(&self, name: &str) -> Result<Vec<u64>, CoreError> {
+        debug_assert!(TABLE_ARRAYS.iter().any(|a| a.name == name && !a.required));
         if !self.arrays.contains_key(name) {
             return Ok(Vec::new());
         }
@@ -150,8 +174,8 @@ impl<'a> ArrayReader<'a> {
 
     /// No two (non-empty) arrays share a byte. Call after every array was read.
     pub(super) fn check_overlap(&self) -> Result<(), CoreError> {
-        let mut spans: Vec<(u64, u64, &str)> = Vec::with_capacity(ARRAYS.len());
-        for (name, dtype) in ARRAYS {
+        let mut spans: Vec<(u64, u64, &str)> = Vec::with_capacity(TABLE_ARRAYS.len());
+        for ArraySpec { name, dtype, .. } in TABLE_ARRAYS {
             let Some(spec) = self.arrays.get(name) else {
                 continue;
             };

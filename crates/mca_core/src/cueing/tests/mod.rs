@@ -3,11 +3,14 @@
 //! every axis is exercised without a built table.
 
 use super::*;
+use crate::config::DofLimits;
 use crate::drive::cue_drive;
 use crate::sample::COMMAND_COLUMNS;
+use crate::table::AxisTable;
+use crate::table::{ModelDofs, Tilt, Tracked};
 use proptest::prelude::*;
 
-const CONFIG: &str = include_str!("../tests/data/default_config.json");
+const CONFIG: &str = include_str!("../../../tests/data/default_config.json");
 const DT: f64 = 1e-3;
 
 /// One axis: regions `ref ≤ 0` (law K) and `0 ≤ ref ≤ ref_lim/2` (law 1.5·K); the box allows
@@ -48,16 +51,19 @@ fn synth_axis(name: &str, lo: &[f64], hi: &[f64], law: &[f64]) -> AxisTable {
     split[n - 1] = 1.0;
     let mut axis = AxisTable {
         name: name.into(),
-        model: if two { "2dof" } else { "1dof" }.into(),
-        tracked: if name == "yaw" {
-            "rate"
+        model: if two {
+            ModelDofs::TwoDof
         } else {
-            "specific_force"
-        }
-        .into(),
+            ModelDofs::OneDof
+        },
+        tracked: if name == "yaw" {
+            Tracked::Rate
+        } else {
+            Tracked::SpecificForce
+        },
         tilt: match name {
-            "surge" => Some("pitch".into()),
-            "sway" => Some("roll".into()),
+            "surge" => Some(Tilt::Pitch),
+            "sway" => Some(Tilt::Roll),
             _ => None,
         },
         tilt_sign: match name {
@@ -106,7 +112,7 @@ fn synth_table() -> Table {
     let config: serde_json::Value = serde_json::from_str(CONFIG).unwrap();
     let cfg = OnlineConfig::from_json(&config).unwrap();
     let l = cfg.limits;
-    let r = |i: usize| cfg.cueing[i].reference_limit;
+    let r = |i: usize| cfg.cueing[i].reference_limit_m_s2;
     let g = cfg.mpc.gravity_m_s2;
     let two = |lin: DofLimits, tilt: DofLimits, rl: f64| {
         let hi = [lin.pos_max, lin.vel_max, tilt.pos_max, tilt.vel_max, rl];
@@ -242,6 +248,7 @@ fn event() -> impl Strategy<Value = Event> {
 proptest! {
     #![proptest_config(ProptestConfig {
         cases: 32,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x6d63_615f_6375_6569),
         failure_persistence: None,
         ..ProptestConfig::default()
     })]
@@ -451,7 +458,11 @@ fn supervisor_cycle_engage_run_stale_park_idle_estop_reset() {
     let mut prev = None;
     for k in 0..stale_ticks + 10 {
         c.tick(&mut out);
-        assert_eq!(c.state() == SupervisorState::Parking, k >= stale_ticks, "tick {k}");
+        assert_eq!(
+            c.state() == SupervisorState::Parking,
+            k >= stale_ticks,
+            "tick {k}"
+        );
         out.check_limits(prev.as_ref(), &limits, DT).unwrap();
         prev = Some(out);
     }
@@ -561,7 +572,7 @@ fn config_errors_name_the_key_and_table_mismatch_is_reported() {
 
 /// The counting allocator shared with the integration tests (per-thread windows, so parallel
 /// tests do not count each other); including it installs it for this test binary.
-#[path = "../tests/alloc_counter/mod.rs"]
+#[path = "../../../tests/alloc_counter/mod.rs"]
 mod alloc_count;
 
 #[test]
