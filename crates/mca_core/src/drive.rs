@@ -72,3 +72,46 @@ pub fn cue_drive(
     }
     Ok(cue.counters())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_tables::synth_table;
+
+    const DT: f64 = 1e-3;
+
+    #[test]
+    fn cue_drive_resamples_by_zero_order_hold_and_checks_time() {
+        let table = synth_table();
+        let vehicle: Vec<[f64; 7]> = (0..=40)
+            .map(|k| {
+                let t = 1.0 + k as f64 * 0.05;
+                [
+                    t,
+                    if k >= 10 { 0.3 } else { 0.0 },
+                    0.0,
+                    9.80665,
+                    0.0,
+                    0.0,
+                    0.0,
+                ]
+            })
+            .collect();
+        let mut out = Vec::new();
+        let counters = cue_drive(&table, Algorithm::ExplicitMpc, DT, &vehicle, &mut out).unwrap();
+        assert_eq!(out.len(), 2001);
+        assert_eq!(out[0][col::T], 1.0);
+        assert!((out[2000][col::T] - 3.0).abs() < 1e-12);
+        assert_eq!(counters.accepted, 41);
+        assert_eq!(counters.ticks, 2001);
+        // Step at t = 1.5 s: the tick at 1.499 s still sees 0, the tick at 1.5 s sees 0.3
+        // (region 1 law: 1.5 · 2 · 0.3 = 0.9 m/s² at neutral).
+        assert_eq!(out[499][col::ACC], 0.0);
+        assert!((out[500][col::ACC] - 0.9).abs() < 1e-12);
+        let mut bad = vehicle.clone();
+        bad[5][0] = bad[4][0];
+        let e = cue_drive(&table, Algorithm::ExplicitMpc, DT, &bad, &mut out).unwrap_err();
+        assert!(e.to_string().contains("row 5"), "{e}");
+        assert!(cue_drive(&table, Algorithm::ExplicitMpc, DT, &[], &mut out).is_err());
+    }
+}

@@ -4,9 +4,10 @@
 //! the current parameter vector, evaluates its affine law and applies the saturation and
 //! braking logic of the seed paper (section II.C). A newcomer finds each piece by its file:
 //!
-//! | file | job |
+//! | module | job |
 //! |---|---|
-//! | `table.rs` | load and validate `.mcat` files (docs/table-format.md) |
+//! | `table/` | load and validate `.mcat` files (docs/table-format.md); the array schema |
+//! | `index.rs` | the search index a table derives at load for the point location |
 //! | `locate.rs` | point location (tree descent) + affine law + fallback |
 //! | `config.rs` | the online configuration carried in the table |
 //! | `braking.rs` | the seed's braking laws (table 2, eq. 14) |
@@ -14,10 +15,16 @@
 //! | `platform.rs` | the double-integrator platform model |
 //! | `washout.rs` | the classical washout baseline (Table 1) |
 //! | `supervisor.rs` | idle / engaging / running / parking / fault |
-//! | `cueing.rs` | one tick of all axes |
-//! | `engine.rs` | the real-time tick thread |
-//! | `tree_build.rs` | offline: the point-location tree the builder stores |
-//! | `tree_order.rs` | offline: each leaf's candidates in the order queries need them |
+//! | `sample.rs` | vehicle samples, their validation, the command row, tick diagnostics |
+//! | `cueing/` | one tick of all axes ([`cueing::Cueing`]) |
+//! | `step.rs` | one tick in order: requests → inputs → tick (engine, drive, replay) |
+//! | `drive.rs` | offline cueing of a whole recorded drive |
+//! | `engine/` | the real-time tick thread and its lock-free hand-over |
+//! | `offline/` | build time only: the point-location tree and the candidate order |
+//! | `error.rs` | [`CoreError`], one variant per failure |
+//!
+//! Dependencies run one way: `index` ← `table` ← `locate` ← `cueing` ← `step` ←
+//! {`drive`, `engine`}; `offline` uses `locate`'s dot product; nothing online uses `offline`.
 
 pub mod braking;
 pub mod config;
@@ -34,6 +41,8 @@ pub mod saturation;
 pub mod step;
 pub mod supervisor;
 pub mod table;
+#[cfg(test)]
+mod test_tables;
 pub mod washout;
 
 pub use error::CoreError;

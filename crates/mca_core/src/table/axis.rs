@@ -38,6 +38,15 @@ pub enum Tilt {
 }
 
 impl ModelDofs {
+    /// From a name [`AxisMeta::check_fields`] accepted (`1dof` unless `2dof`).
+    fn checked(name: &str) -> ModelDofs {
+        if name == "2dof" {
+            ModelDofs::TwoDof
+        } else {
+            ModelDofs::OneDof
+        }
+    }
+
     /// The metadata string: `2dof` | `1dof`.
     pub fn name(self) -> &'static str {
         match self {
@@ -48,6 +57,15 @@ impl ModelDofs {
 }
 
 impl Tracked {
+    /// From a name [`AxisMeta::check_fields`] accepted (`rate` unless `specific_force`).
+    fn checked(name: &str) -> Tracked {
+        if name == "specific_force" {
+            Tracked::SpecificForce
+        } else {
+            Tracked::Rate
+        }
+    }
+
     /// The metadata string: `specific_force` | `rate`.
     pub fn name(self) -> &'static str {
         match self {
@@ -58,6 +76,15 @@ impl Tracked {
 }
 
 impl Tilt {
+    /// From a name [`AxisMeta::check_fields`] accepted.
+    fn checked(name: &str) -> Option<Tilt> {
+        match name {
+            "pitch" => Some(Tilt::Pitch),
+            "roll" => Some(Tilt::Roll),
+            _ => None,
+        }
+    }
+
     /// The metadata string: `pitch` | `roll`.
     pub fn name(self) -> &'static str {
         match self {
@@ -270,9 +297,9 @@ impl AxisTable {
             leaf_entries: Arc::from([]),
             region_first_rows: Arc::from([]),
             name: meta.name.clone(),
-            model: meta.model_dofs(),
-            tracked: meta.tracked(),
-            tilt: meta.tilt(),
+            model: ModelDofs::checked(&meta.model),
+            tracked: Tracked::checked(&meta.tracked),
+            tilt: meta.tilt.as_deref().and_then(Tilt::checked),
             tilt_sign: meta.tilt_sign,
             sample_time_s: meta.sample_time_s,
             horizon: meta.horizon,

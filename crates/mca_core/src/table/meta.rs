@@ -5,7 +5,6 @@ use std::collections::BTreeMap;
 
 use serde_json::Value;
 
-use super::axis::{ModelDofs, Tilt, Tracked};
 use crate::CoreError;
 
 /// The top level of the metadata JSON.
@@ -183,33 +182,6 @@ impl AxisMeta {
             max_tests: f.count("max_tests")?,
             arrays,
         })
-    }
-
-    /// `model` as checked by [`AxisMeta::check_fields`] (`1dof` unless `2dof`).
-    pub(super) fn model_dofs(&self) -> ModelDofs {
-        if self.model == "2dof" {
-            ModelDofs::TwoDof
-        } else {
-            ModelDofs::OneDof
-        }
-    }
-
-    /// `tracked` as checked by [`AxisMeta::check_fields`] (`rate` unless `specific_force`).
-    pub(super) fn tracked(&self) -> Tracked {
-        if self.tracked == "specific_force" {
-            Tracked::SpecificForce
-        } else {
-            Tracked::Rate
-        }
-    }
-
-    /// `tilt` as checked by [`AxisMeta::check_fields`].
-    pub(super) fn tilt(&self) -> Option<Tilt> {
-        match self.tilt.as_deref() {
-            Some("pitch") => Some(Tilt::Pitch),
-            Some("roll") => Some(Tilt::Roll),
-            _ => None,
-        }
     }
 
     pub(super) fn check_fields(&self, where_: &str) -> Result<(), CoreError> {
