@@ -1,7 +1,7 @@
 //! Point location in the stored binary search tree and evaluation of the affine law (allocation-free).
 //!
 //! The algorithm of docs/table-format.md, "Point location and the fallback", identical to the
-//! Python reference `mca_server.axis_table.AxisTable.locate` / `law_at`:
+//! Python reference `mca_server.table.axis.AxisTable.locate` / `law_at`:
 //!
 //! 1. the caller clamps θ into the box ([`AxisTable::clamp_to_box`]);
 //! 2. descend from node 0: go left iff `h·θ ≤ c`, until a leaf;

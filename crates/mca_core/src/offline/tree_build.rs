@@ -1,5 +1,5 @@
 //! Offline: the point-location tree over the regions' facet hyperplanes (after Tøndel et
-//! al., 2003). Called by the Python builder (`mca_server.tree.build_tree`) through the
+//! al., 2003). Called by the Python builder (`mca_server.offline.tree.build_tree`) through the
 //! bindings; nothing here runs online. Deterministic: the same input and parameters give the
 //! same tree on every machine (own seeded generator, fixed summation order).
 //!

@@ -1,6 +1,6 @@
 //! Offline: the order in which each leaf lists its candidate regions, and how often each
 //! facet rejects a query, from seeded θ uniform in the parameter box. Called by the Python
-//! builder (`mca_server.tree.order_for_queries`) through the bindings; nothing here runs
+//! builder (`mca_server.offline.tree.order_for_queries`) through the bindings; nothing here runs
 //! online.
 //!
 //! The online scan (`locate.rs`) stops a leaf at its first candidate containing θ, so a leaf

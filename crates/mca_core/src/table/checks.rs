@@ -231,7 +231,7 @@ impl AxisTable {
         }
         Ok(())
     }
-    /// (tree depth, max tests) exactly as `mca_server.table_check.tree_stats`: the deepest
+    /// (tree depth, max tests) exactly as `mca_server.table.check.tree_stats`: the deepest
     /// root-to-leaf path in hyperplane tests, and the worst case over leaves of that leaf's
     /// depth plus every facet of its candidate regions. Requires a checked tree.
     pub(super) fn tree_stats(&self) -> (u32, u32) {

@@ -1,7 +1,7 @@
 //! Loading and validation of `.mcat` region tables (see docs/table-format.md).
 //!
 //! [`Table::from_bytes`] performs every check of the format document (and the same structural
-//! checks as the Python reader `mca_server.table_io`), so that the hot path in `locate.rs`
+//! checks as the Python reader `mca_server.table.file_format`), so that the hot path in `locate.rs`
 //! can index the flat arrays without further checks: every index it follows has been
 //! verified to be in range and the tree is a proper binary tree rooted at node 0.
 //! Loading allocates; nothing after it does.
