@@ -47,6 +47,9 @@ def test_no_source_file_over_500_lines() -> None:
         *(ROOT / "python").rglob("*.py"),
         *(ROOT / "tests").rglob("*.py"),
         *(ROOT / "tools").rglob("*.py"),
+        *(ROOT / "crates").glob("*/src/**/*.rs"),
+        *(ROOT / "crates").glob("*/tests/**/*.rs"),
+        *(ROOT / "crates").glob("*/benches/**/*.rs"),
     ]
     long = {
         str(p.relative_to(ROOT)): n
