@@ -1,17 +1,24 @@
 """Baselines: the explicit law equals the implicit MPC (Clarabel online) on the same mp-QP;
-the Python reference loop reproduces the core; the adaptive washout stays inside limits."""
+the core reproduces the independent Python oracle of its loop (``online_ref``), with its own
+law and with a law handed in from Python; the core's bounds saturate as the oracle's; the
+adaptive washout stays inside limits."""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
 
+import online_ref
 from fidelity_helpers import fast_config
-from mca_server import config
+from mca_server import _core, config
 from mca_server.drives import scenarios
 from mca_server.fidelity import adaptive, baselines, metrics, optimal
 from mca_server.offline.table_builder import cached_table_path
 from mca_server.online.cue import cue
+from mca_server.table import Table
+from mca_server.table.axis import AxisTable
 
 
 @pytest.fixture(scope="module")
@@ -37,12 +44,69 @@ def test_explicit_law_equals_implicit_at_the_thetas_of_an_explicit_run(cfg: conf
     assert agr.max_abs_diff_raw <= 1e-6, agr  # Clarabel's interior-point solution as is
 
 
-def test_python_reference_loop_reproduces_the_core(cfg: config.Config) -> None:
+class ExplicitLaw:
+    """The table's explicit law evaluated in Python (``AxisTable.locate`` / ``law_at``)."""
+
+    def __init__(self, tables: dict[str, AxisTable]) -> None:
+        self.tables = tables
+        self.calls = 0
+
+    def __call__(self, axis: str, theta: np.ndarray) -> tuple[np.ndarray, bool]:
+        self.calls += 1
+        t = self.tables[axis]
+        region, inside = t.locate(theta)
+        return t.law_at(region, theta), inside
+
+
+def _tables(cfg: config.Config) -> dict[str, AxisTable]:
+    table = Table.load(cached_table_path(cfg))
+    return {a: table.axis(a) for a in table.axes}
+
+
+def test_the_core_reproduces_the_python_oracle(cfg: config.Config) -> None:
     veh = _window("slalom", 3.0, 6.0)
     core = cue(cfg, veh, algorithm="mpc")
-    ref = baselines.explicit_reference(cfg, veh, cached_table_path(cfg))
+    tables = _tables(cfg)
+    boxes = {a: (t.theta_min, t.theta_max) for a, t in tables.items()}
+    ref = online_ref.run(cfg, veh, ExplicitLaw(tables), boxes)
     assert ref.shape == core.shape
     assert np.max(np.abs(ref - core)) <= 1e-9
+
+
+def test_a_law_handed_in_from_python_runs_in_the_core_tick(cfg: config.Config) -> None:
+    veh = _window("double_lane_change", 2.0, 4.0)
+    core = cue(cfg, veh, algorithm="mpc")
+    law = ExplicitLaw(_tables(cfg))
+    rows, infeasible = _core.Cueing(str(cached_table_path(cfg))).run_with_law(veh, law)
+    assert rows.shape == core.shape and infeasible == 0
+    assert law.calls == rows.shape[0] * len(law.tables)
+    assert np.max(np.abs(rows - core)) <= 1e-12
+    bad = _core.Cueing(str(cached_table_path(cfg)))
+    with pytest.raises(ZeroDivisionError):
+        bad.run_with_law(veh, lambda axis, theta: (np.zeros(1), 1 / 0))
+
+
+def test_the_core_bounds_saturate_as_the_oracle(cfg: config.Config) -> None:
+    core = _core.axis_bounds(json.dumps(cfg.to_dict()))
+    oracle = online_ref.dofs(cfg)
+    rng = np.random.default_rng(7)
+    checked = 0
+    for axis, (lin, tilt) in oracle.items():
+        for mine, theirs in ((core[axis][0], lin), (core[axis][1], tilt)):
+            if theirs is None:
+                assert mine is None
+                continue
+            assert mine is not None and mine.vel_max == theirs.vel_max
+            for _ in range(2000):
+                x = rng.uniform(-1.1, 1.1) * theirs.pos_max
+                v = rng.uniform(-1.1, 1.1) * theirs.vel_max
+                u = rng.uniform(-2.0, 2.0) * theirs.acc_max
+                acc, bound = mine.saturate(x, v, u, 1e-3)
+                ref_acc, ref_bound = theirs.saturate(x, v, u, 1e-3)
+                assert acc == pytest.approx(ref_acc, rel=1e-12, abs=1e-12), (axis, x, v, u)
+                assert bound == ref_bound, (axis, x, v, u)
+                checked += 1
+    assert checked == 2000 * 6
 
 
 def test_closed_loop_implicit_mpc_matches_the_explicit_core(cfg: config.Config) -> None:

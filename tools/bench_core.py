@@ -6,10 +6,11 @@ Prints µs per 1 kHz tick of
 - ``mca_server.online.cue`` (validation + ``_core.Cueing.run``, GIL released) on a ``--minutes``
   drive (1 kHz input; target ≤ 3 µs per tick), and ``_core.Cueing.run`` alone;
 - the core's classical washout on the same drive (baseline in the same core);
-- the pure-Python reference loop (``online_ref`` with ``AxisTable.locate`` / ``law_at``:
-  the same θ, clamp, saturation and integration as the core) on the first ``--reference-s``;
-- the same loop with the law replaced by an online Clarabel solve of each axis's mp-QP per
-  tick (the implicit MPC) on the first ``--clarabel-s``;
+- the core's tick with its law handed in from Python (``_core.Cueing.run_with_law`` with
+  ``AxisTable.locate`` / ``law_at``: the cost of a Python law per axis and tick) on the first
+  ``--reference-s``;
+- the same with the law an online Clarabel solve of each axis's mp-QP per tick (the implicit
+  MPC, ``baselines.implicit``) on the first ``--clarabel-s``;
 and the ratios. The table is the config's (default: the packaged default), from the
 build cache (built if missing).
 """
@@ -23,7 +24,7 @@ import numpy as np
 
 from mca_server import _core, config
 from mca_server.drives import scenarios
-from mca_server.fidelity import baselines, online_ref
+from mca_server.fidelity import baselines
 from mca_server.offline.table_builder import cached_table_path
 from mca_server.online.cue import cue
 
@@ -99,16 +100,16 @@ def main() -> None:
     )
 
     short = vehicle[vehicle[:, 0] <= vehicle[0, 0] + args.reference_s]
-    s_ref, ref = timed(baselines.explicit_reference, cfg, short, table)
+    s_ref, ref = timed(_python_law_run, short, table)
     us_ref = per_tick_us(s_ref, ref)
     agree = float(np.max(np.abs(ref - cmd[: ref.shape[0]])))
     print(
-        f"Python reference loop   {us_ref:8.1f} us/tick  ({ref.shape[0]} ticks; "
-        f"max |Python - Rust| = {agree:.3g}); ratio Python/Rust = {us_ref / us_run:.0f}x"
+        f"Python law in the tick  {us_ref:8.1f} us/tick  ({ref.shape[0]} ticks; "
+        f"max |Python law - Rust| = {agree:.3g}); ratio = {us_ref / us_run:.0f}x"
     )
 
     shorter = vehicle[vehicle[:, 0] <= vehicle[0, 0] + args.clarabel_s]
-    stats = online_ref.RunStats()
+    stats = baselines.ImplicitStats()
     s_qp, qp = timed(baselines.implicit, cfg, shorter, table, stats)
     us_qp = per_tick_us(s_qp, qp)
     print(
@@ -117,6 +118,21 @@ def main() -> None:
         f"ratio Clarabel/Rust = {us_qp / us_run:.0f}x"
     )
     engine_figures(str(table), args.engine_s)
+
+
+def _python_law_run(vehicle: np.ndarray, table: str) -> np.ndarray:
+    """The core's tick with the table's law evaluated in Python (``AxisTable``)."""
+    from mca_server.table import Table
+
+    t = Table.load(table)
+    axes = {a: t.axis(a) for a in t.axes}
+
+    def law(axis: str, theta: np.ndarray) -> tuple[np.ndarray, bool]:
+        region, inside = axes[axis].locate(theta)
+        return axes[axis].law_at(region, theta), inside
+
+    rows, _ = _core.Cueing(table).run_with_law(vehicle, law)
+    return np.asarray(rows)
 
 
 def engine_figures(table: str, seconds: float) -> None:

@@ -8,7 +8,7 @@ build failed), ``McaError`` (OS failure, a worker thread panicked). The one mapp
 ``crates/mca_py/src/errors.rs``.
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from os import PathLike
 from pathlib import Path
 from typing import Any, Self, final
@@ -21,15 +21,20 @@ __all__ = [
     "TABLE_ARRAYS",
     "TICK_COLUMNS",
     "Cueing",
+    "DofBounds",
     "Engine",
     "Table",
     "__version__",
+    "axis_bounds",
     "build_tree",
     "monotonic_ns",
     "order_candidates",
 ]
 
 __version__: str
+
+#: First moves a Python law returns (``Cueing.run_with_law``).
+_Moves = NDArray[np.float64] | Sequence[float]
 
 #: The 19 output columns (contract): t,x,y,z,roll,pitch,yaw,vx,vy,vz,ax,ay,az,
 #: roll_rate,pitch_rate,yaw_rate,fx,fy,fz.
@@ -41,6 +46,25 @@ TICK_COLUMNS: tuple[str, ...]
 #: Every array of a table axis as the Rust reader defines it, in file order:
 #: ``(name, dtype, required)`` with dtype ``f64`` | ``u32`` | ``i32`` | ``u64``.
 TABLE_ARRAYS: tuple[tuple[str, str, bool], ...]
+
+@final
+class DofBounds:
+    """The bounds the core clamps one DOF's command by (units of that DOF: m or rad)."""
+
+    @property
+    def pos_max(self) -> float: ...
+    @property
+    def vel_max(self) -> float: ...
+    @property
+    def acc_max(self) -> float: ...
+    def saturate(self, x: float, v: float, u_law: float, dt_s: float) -> tuple[float, int]:
+        """``u_law`` clamped at state ``(x, v)`` for one tick of ``dt_s``: braking law,
+        velocity limit, ±acc_max, viability guard; ``(acceleration, bound code)`` with codes
+        0 none, 1 braking, 2 velocity limit, 3 performance, 4 viability."""
+
+def axis_bounds(config_json: str) -> dict[str, tuple[DofBounds, DofBounds | None]]:
+    """``{axis: (linear DOF, tilt DOF or None)}`` of every cueing axis for the online config
+    ``config_json`` (``json.dumps(Config.to_dict())``); ConfigError names a bad key."""
 
 def monotonic_ns() -> int:
     """``CLOCK_MONOTONIC`` in ns, the clock of ``time.monotonic_ns()`` on Linux."""
@@ -167,6 +191,18 @@ class Cueing:
         rate → (m, 19) at the tick rate (zero-order hold, t from the first row's to the
         last's). A fresh offline run, independent of ``step``; GIL released; InputError if t
         does not increase."""
+    def run_with_law(
+        self,
+        vehicle: NDArray[np.float64],
+        law: Callable[
+            [str, NDArray[np.float64]], tuple[NDArray[np.float64] | Sequence[float], bool]
+        ],
+    ) -> tuple[NDArray[np.float64], int]:
+        """As ``run``, with the first move of every MPC axis from ``law(axis, theta) ->
+        (moves, feasible)`` instead of the table (θ clamped into the table's box); the core
+        keeps θ, saturation, supervisor and integration. ``(rows, calls that said
+        infeasible)``. Holds the GIL; an exception of ``law`` is raised when the run ends.
+        InputError for the washout algorithm or a wrong number of moves."""
     def replay(
         self,
         n_ticks: int,

@@ -284,6 +284,14 @@ fn washout(root: &Value, axis: &str) -> Result<WashoutParams, CoreError> {
 }
 
 impl OnlineConfig {
+    /// Parse the online configuration from JSON text (a table's `config`, or
+    /// `Config.to_dict()` in Python).
+    pub fn from_json_text(text: &str) -> Result<OnlineConfig, CoreError> {
+        let root: Value = serde_json::from_str(text)
+            .map_err(|e| CoreError::Config(format!("not valid JSON: {e}")))?;
+        OnlineConfig::from_json(&root)
+    }
+
     /// Parse the online configuration from `Table.config`.
     pub fn from_json(root: &Value) -> Result<OnlineConfig, CoreError> {
         let braking_law = match text(root, "braking_law")? {

@@ -1,8 +1,8 @@
 //! Offline cueing of a whole recorded drive at the tick rate (`mca cue`, fidelity runs).
 
-use crate::cueing::{Algorithm, Cueing};
+use crate::cueing::{Algorithm, Cueing, FirstMove};
 use crate::sample::{col, Counters, PlatformCommand, VehicleSample};
-use crate::step::{step, NoEvents};
+use crate::step::{step_with, NoEvents};
 use crate::table::Table;
 use crate::CoreError;
 
@@ -20,6 +20,36 @@ pub fn cue_drive(
     tick_dt_s: f64,
     vehicle: &[[f64; 7]],
     out: &mut Vec<[f64; 19]>,
+) -> Result<Counters, CoreError> {
+    drive_by(table, algorithm, tick_dt_s, vehicle, out, None)
+}
+
+/// As [`cue_drive`] with the first move of every MPC axis from `law` (the core's θ, clamps
+/// and integration around another solver of the same mp-QP).
+pub fn cue_drive_with(
+    table: &Table,
+    tick_dt_s: f64,
+    vehicle: &[[f64; 7]],
+    out: &mut Vec<[f64; 19]>,
+    law: &mut dyn FirstMove,
+) -> Result<Counters, CoreError> {
+    drive_by(
+        table,
+        Algorithm::ExplicitMpc,
+        tick_dt_s,
+        vehicle,
+        out,
+        Some(law),
+    )
+}
+
+fn drive_by(
+    table: &Table,
+    algorithm: Algorithm,
+    tick_dt_s: f64,
+    vehicle: &[[f64; 7]],
+    out: &mut Vec<[f64; 19]>,
+    mut law: Option<&mut (dyn FirstMove + '_)>,
 ) -> Result<Counters, CoreError> {
     let mut cue = Cueing::new(table, algorithm, tick_dt_s, false)?;
     let (Some(first), Some(last)) = (vehicle.first(), vehicle.last()) else {
@@ -66,7 +96,14 @@ pub fn cue_drive(
                 angular_rate_rad_s: [v[4], v[5], v[6]],
             }
         });
-        step(&mut cue, [], inputs, &mut cmd, &mut NoEvents);
+        step_with(
+            &mut cue,
+            [],
+            inputs,
+            &mut cmd,
+            &mut NoEvents,
+            law.as_deref_mut(),
+        );
         cmd.row[col::T] = t_k;
         out.push(cmd.row);
     }
@@ -113,5 +150,50 @@ mod tests {
         let e = cue_drive(&table, Algorithm::ExplicitMpc, DT, &bad, &mut out).unwrap_err();
         assert!(e.to_string().contains("row 5"), "{e}");
         assert!(cue_drive(&table, Algorithm::ExplicitMpc, DT, &[], &mut out).is_err());
+    }
+
+    /// The table's own law, handed in from outside.
+    struct TableLaw<'t> {
+        table: &'t Table,
+        calls: usize,
+    }
+
+    impl FirstMove for TableLaw<'_> {
+        fn first_move(&mut self, axis: usize, theta: &[f64], u: &mut [f64]) {
+            let t = self
+                .table
+                .axis(crate::config::CUEING_AXES[axis])
+                .expect("MPC axis");
+            t.evaluate_into(theta, u);
+            self.calls += 1;
+        }
+    }
+
+    #[test]
+    fn an_external_law_goes_through_the_same_tick() {
+        let table = synth_table();
+        let vehicle: Vec<[f64; 7]> = (0..=200)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                [t, (3.0 * t).sin(), 0.5, 9.80665 + 0.2 * t, 0.0, 0.0, 0.1]
+            })
+            .collect();
+        let (mut own, mut ext) = (Vec::new(), Vec::new());
+        cue_drive(&table, Algorithm::ExplicitMpc, DT, &vehicle, &mut own).unwrap();
+        let mut law = TableLaw {
+            table: &table,
+            calls: 0,
+        };
+        cue_drive_with(&table, DT, &vehicle, &mut ext, &mut law).unwrap();
+        let mpc_axes = crate::config::CUEING_AXES
+            .iter()
+            .filter(|a| table.axis(a).is_some())
+            .count();
+        assert!(mpc_axes > 0);
+        assert_eq!(law.calls, own.len() * mpc_axes);
+        let bits = |rows: &[[f64; 19]]| -> Vec<u64> {
+            rows.iter().flatten().map(|v| v.to_bits()).collect()
+        };
+        assert_eq!(bits(&own), bits(&ext));
     }
 }

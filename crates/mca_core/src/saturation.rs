@@ -21,7 +21,7 @@
 //!    tick keeps `|x| ≤ x_max`, `|v| ≤ v_max`, `|u| ≤ a_max`.
 
 use crate::braking::{eq14_bounds, table2_bounds, BrakingParams};
-use crate::config::{BrakingLaw, DofLimits};
+use crate::config::{BrakingLaw, DofLimits, OnlineConfig, HEAVE, SURGE, SWAY, YAW};
 use crate::platform::DofState;
 
 /// Which bound clamped a command (stored as u8 in `TickInfo`).
@@ -81,6 +81,65 @@ fn upper_w(x: f64, v: f64, x_lim: f64, a_b: f64, dt: f64) -> f64 {
 }
 
 impl DofBounds {
+    /// The bounds of one DOF with the braking parameters `braking_time_s`, `decel` and the
+    /// velocity-limit time constant `tv_s`, in the units of `limits`.
+    pub fn new(
+        limits: DofLimits,
+        braking_time_s: f64,
+        decel: f64,
+        tv_s: f64,
+        cfg: &OnlineConfig,
+    ) -> Self {
+        DofBounds {
+            limits,
+            braking: BrakingParams {
+                pos_max: limits.pos_max,
+                braking_time_s,
+                braking_decel: decel,
+                c_v: cfg.mpc.c_v,
+                c_u: cfg.mpc.c_u,
+            },
+            law: cfg.braking_law,
+            vel_time_constant_s: tv_s,
+        }
+    }
+
+    /// The bounds the core clamps cueing axis `axis` (`config::SURGE`..`YAW`) by: its linear
+    /// DOF and, for surge and sway, its tilt DOF (pitch, roll).
+    pub fn of_axis(cfg: &OnlineConfig, axis: usize) -> (DofBounds, Option<DofBounds>) {
+        let c = &cfg.cueing[axis];
+        let l = &cfg.limits;
+        let lin_limits = match axis {
+            SURGE => l.surge,
+            SWAY => l.sway,
+            HEAVE => l.heave,
+            _ => l.yaw,
+        };
+        let lin = DofBounds::new(
+            lin_limits,
+            c.braking_time_s,
+            c.braking_decel_m_s2,
+            c.velocity_time_constant_s,
+            cfg,
+        );
+        let tilt_limits = match axis {
+            SURGE => Some(l.pitch),
+            SWAY => Some(l.roll),
+            _ => None,
+        };
+        let tilt = tilt_limits.map(|tl| {
+            DofBounds::new(
+                tl,
+                c.tilt_braking_time_s,
+                c.tilt_braking_decel_rad_s2,
+                c.tilt_rate_time_constant_s,
+                cfg,
+            )
+        });
+        debug_assert!(axis <= YAW);
+        (lin, tilt)
+    }
+
     /// The seed's law interval `(lb, lb source, ub, ub source)` at state `s` for `u_law`.
     pub fn law_interval(&self, s: DofState, u_law: f64) -> (f64, Bound, f64, Bound) {
         let (b_inf, b_sup) = match self.law {

@@ -8,7 +8,7 @@
 
 use std::borrow::Borrow;
 
-use crate::cueing::Cueing;
+use crate::cueing::{Cueing, FirstMove};
 use crate::sample::{InputVerdict, PlatformCommand, TickInfo, VehicleSample};
 use crate::supervisor::{ControlRequest, SupervisorState};
 
@@ -37,6 +37,19 @@ pub fn step<T: Borrow<VehicleSample>>(
     command: &mut PlatformCommand,
     events: &mut impl StepEvents<T>,
 ) -> TickInfo {
+    step_with(cueing, requests, inputs, command, events, None)
+}
+
+/// As [`step`]; with `law`, the tick takes every MPC axis's first move from it
+/// ([`Cueing::tick_with`]).
+pub fn step_with<T: Borrow<VehicleSample>>(
+    cueing: &mut Cueing,
+    requests: impl IntoIterator<Item = ControlRequest>,
+    inputs: impl IntoIterator<Item = T>,
+    command: &mut PlatformCommand,
+    events: &mut impl StepEvents<T>,
+    law: Option<&mut (dyn FirstMove + '_)>,
+) -> TickInfo {
     let mut last_state = cueing.state();
     for request in requests {
         let accepted = cueing.request(request).is_ok();
@@ -51,7 +64,10 @@ pub fn step<T: Borrow<VehicleSample>>(
         let verdict = cueing.push_input(input.borrow());
         events.input(&input, verdict);
     }
-    let info = cueing.tick(command);
+    let info = match law {
+        Some(law) => cueing.tick_with(command, law),
+        None => cueing.tick(command),
+    };
     if info.state != last_state {
         events.state(last_state, info.state);
     }

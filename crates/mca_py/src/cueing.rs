@@ -3,8 +3,9 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use mca_core::cueing::{Algorithm, Cueing};
-use mca_core::drive::cue_drive;
+use mca_core::config::CUEING_AXES;
+use mca_core::cueing::{Algorithm, Cueing, FirstMove};
+use mca_core::drive::{cue_drive, cue_drive_with};
 use mca_core::sample::{InputVerdict, PlatformCommand, TickInfo};
 use mca_core::table::Table;
 use numpy::ndarray::Array2;
@@ -111,6 +112,38 @@ impl PyCueing {
         Ok(PyArray2::from_owned_array(py, arr))
     }
 
+    /// As `run`, with the first move of every MPC axis from the Python callable
+    /// `law(axis, theta) -> (moves, feasible)` instead of the table (e.g. the same mp-QP
+    /// solved online): `((m, 19) rows, calls that said infeasible)`. Holds the GIL.
+    fn run_with_law<'py>(
+        &self,
+        py: Python<'py>,
+        vehicle: PyReadonlyArray2<'py, f64>,
+        law: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, u64)> {
+        if self.algorithm != Algorithm::ExplicitMpc {
+            return Err(input(
+                "run_with_law replaces the explicit MPC law: use algorithm 'mpc'",
+            ));
+        }
+        let rows_in = vehicle_rows(&vehicle)?;
+        let mut py_law = PyLaw {
+            law,
+            error: None,
+            infeasible: 0,
+        };
+        let mut out: Vec<[f64; 19]> = Vec::new();
+        cue_drive_with(&self.table, self.tick_dt_s, &rows_in, &mut out, &mut py_law)
+            .map_err(to_py)?;
+        if let Some(err) = py_law.error {
+            return Err(err);
+        }
+        let m = out.len();
+        let arr = Array2::from_shape_vec((m, 19), out.into_flattened())
+            .map_err(|e| input(e.to_string()))?;
+        Ok((PyArray2::from_owned_array(py, arr), py_law.infeasible))
+    }
+
     /// Re-run a logged session in one call (GIL released): `n_ticks` ticks from this
     /// Cueing's next tick; per tick its requests (refusals ignored), then its input rows
     /// `[tick, seq, t, ax, ay, az, p, q, r]` (sorted by tick), then one tick → `(n_ticks, 19)`.
@@ -181,5 +214,47 @@ impl PyCueing {
     #[getter]
     fn tick_rate_hz(&self) -> f64 {
         1.0 / self.tick_dt_s
+    }
+}
+
+/// A Python law as the core's [`FirstMove`]: the first error stops further calls (the
+/// moves are then zero) and is raised when the run ends.
+struct PyLaw<'a, 'py> {
+    law: &'a Bound<'py, PyAny>,
+    error: Option<PyErr>,
+    infeasible: u64,
+}
+
+impl PyLaw<'_, '_> {
+    fn call(&self, axis: usize, theta: &[f64], u: &mut [f64]) -> PyResult<bool> {
+        let theta = PyArray1::from_slice(self.law.py(), theta);
+        let (moves, feasible): (Vec<f64>, bool) =
+            self.law.call1((CUEING_AXES[axis], theta))?.extract()?;
+        if moves.len() != u.len() {
+            return Err(input(format!(
+                "law({}, theta) returned {} moves, the axis has {}",
+                CUEING_AXES[axis],
+                moves.len(),
+                u.len()
+            )));
+        }
+        u.copy_from_slice(&moves);
+        Ok(feasible)
+    }
+}
+
+impl FirstMove for PyLaw<'_, '_> {
+    fn first_move(&mut self, axis: usize, theta: &[f64], u: &mut [f64]) {
+        u.fill(0.0);
+        if self.error.is_some() {
+            return;
+        }
+        match self.call(axis, theta, u) {
+            Ok(feasible) => self.infeasible += u64::from(!feasible),
+            Err(err) => {
+                u.fill(0.0);
+                self.error = Some(err);
+            }
+        }
     }
 }

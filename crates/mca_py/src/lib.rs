@@ -4,6 +4,7 @@
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
+mod bounds;
 mod cueing;
 mod engine;
 mod errors;
@@ -31,8 +32,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let arrays = mca_core::table::TABLE_ARRAYS.map(|a| (a.name, a.dtype, a.required));
     m.add("TABLE_ARRAYS", PyTuple::new(m.py(), arrays)?)?;
     m.add_function(wrap_pyfunction!(monotonic_ns, m)?)?;
+    m.add_function(wrap_pyfunction!(bounds::axis_bounds, m)?)?;
     m.add_function(wrap_pyfunction!(tree::build_tree, m)?)?;
     m.add_function(wrap_pyfunction!(tree::order_candidates, m)?)?;
+    m.add_class::<bounds::PyDofBounds>()?;
     m.add_class::<table::PyTable>()?;
     m.add_class::<cueing::PyCueing>()?;
     m.add_class::<engine::PyEngine>()?;

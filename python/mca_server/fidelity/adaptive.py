@@ -22,7 +22,7 @@ rate channel ``ψ̇_s = P3 r`` with a washout ``−K_ψ ψ_s`` and the same adap
 
 Realisation: the filter's accelerations (linear ``ẍ_s``; tilt ``(θ̇_s − θ̇)/dt``, i.e. the
 commanded tilt rate reached within a tick) go through the same saturation as the core's
-commands (``online_ref.Dof.saturate``: braking law, velocity limit, ±a_max, viability guard),
+commands (``_core.axis_bounds``: braking law, velocity limit, ±a_max, viability guard),
 and the filter runs on the platform's actual states. So the baseline is realisable on the
 platform; its tilt acceleration is clipped by the limit rather than planned for it (the
 seed's point in section I.B). Parameter values are ours (``AdaptiveParams``), hand-tuned for
@@ -31,14 +31,15 @@ the default rail simulator, not Telban's.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mca_server import _core
 from mca_server.config import Config
-from mca_server.fidelity import online_ref
 
 FloatArray = NDArray[np.float64]
 
@@ -78,8 +79,8 @@ def _proj(p: float, p0: float) -> float:
 @dataclass
 class _Axis:
     p: AdaptiveParams
-    lin: online_ref.Dof
-    tilt: online_ref.Dof | None
+    lin: _core.DofBounds
+    tilt: _core.DofBounds | None
     g: float
     x: float = 0.0
     v: float = 0.0
@@ -142,7 +143,7 @@ class _Axis:
 @dataclass
 class _Yaw:
     p: AdaptiveParams
-    dof: online_ref.Dof
+    dof: _core.DofBounds
     psi: float = 0.0
     rate: float = 0.0
     p3: float = 0.0
@@ -168,7 +169,7 @@ class _Yaw:
 def run(cfg: Config, vehicle: FloatArray, tick_dt_s: float = 1e-3) -> FloatArray:
     """The adaptive washout on ``vehicle`` (n, 7); 19-column rows like the core's."""
     g = cfg.mpc.gravity_m_s2
-    d = online_ref.dofs(cfg)
+    d = _core.axis_bounds(json.dumps(cfg.to_dict()))
     surge = _Axis(AdaptiveParams(), d["surge"][0], d["surge"][1], g)
     sway = _Axis(AdaptiveParams(), d["sway"][0], d["sway"][1], g)
     heave = _Axis(HEAVE, d["heave"][0], None, g)

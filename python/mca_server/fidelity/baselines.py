@@ -5,9 +5,10 @@
 * ``implicit``: an implicit MPC of exactly the same formulation -- the table's own mp-QP
   ``min ½zᵀHz + (Fθ+f)ᵀz s.t. Az ≤ b + Sθ`` (``AxisTable.mpqp``) solved online with Clarabel
   at every tick (tight tolerances, then active-set polishing) -- with the same θ
-  construction, box clamp, saturation and integration as the core (``online_ref``). Where θ
-  is outside the mp-QP's feasible set (no QP solution), the explicit law's documented
-  fallback region is used and the tick counted.
+  construction, box clamp, saturation and integration as the core: the core's own tick with
+  its first move taken from the online solve (``_core.Cueing.run_with_law``). Where θ is
+  outside the mp-QP's feasible set (no QP solution), the explicit law's documented fallback
+  region is used and the tick counted.
 * ``law_agreement``: the explicit and the implicit law evaluated at the *same* θ sequence
   as the explicit (core) run produced -- θ reconstructed from the core's output rows (state
   at the tick) and the zero-order-held reference -- and the largest difference of the
@@ -24,9 +25,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from mca_server import _core
 from mca_server.config import Config
-from mca_server.errors import McaError
-from mca_server.fidelity import online_ref
 from mca_server.offline.qp import QpSolver
 from mca_server.table.axis import AxisTable
 
@@ -41,25 +41,12 @@ def _axis_tables(table_path: str | Path) -> dict[str, AxisTable]:
     return {name: t.axis(name) for name in t.axes}
 
 
-class ExplicitLaw:
-    """The explicit law of the table in Python (``AxisTable.locate``: same as the core)."""
-
-    def __init__(self, tables: dict[str, AxisTable]) -> None:
-        self.tables = tables
-
-    def __call__(self, axis: str, theta: FloatArray) -> tuple[FloatArray, bool]:
-        t = self.tables[axis]
-        region, inside = t.locate(theta)
-        return t.law_at(region, theta), inside
-
-
 class ImplicitLaw:
     """The table's mp-QP solved online by Clarabel (tight tolerances) at each call."""
 
     def __init__(self, tables: dict[str, AxisTable], polish: bool = True) -> None:
         self.tables = tables
         self.polish = polish
-        self.explicit = ExplicitLaw(tables)
         self.solvers = {a: QpSolver(t.H, t.A, tight=True) for a, t in tables.items()}
         self.solves = 0
         self.infeasible = 0
@@ -88,9 +75,11 @@ class ImplicitLaw:
 
     def __call__(self, axis: str, theta: FloatArray) -> tuple[FloatArray, bool]:
         u = self.solve(axis, theta)
-        if u is None:
+        if u is None:  # the explicit law's documented fallback region answers there
             self.infeasible += 1
-            return self.explicit(axis, theta)[0], False
+            t = self.tables[axis]
+            region, _inside = t.locate(theta)
+            return t.law_at(region, theta), False
         return u, True
 
 
@@ -136,10 +125,6 @@ def _polish(
     return z
 
 
-def boxes(tables: dict[str, AxisTable]) -> dict[str, tuple[FloatArray, FloatArray]]:
-    return {a: (t.theta_min, t.theta_max) for a, t in tables.items()}
-
-
 def washout(cfg: Config, vehicle: FloatArray) -> FloatArray:
     """The core's classical washout (Table 1) on ``vehicle``."""
     from mca_server.online.cue import cue
@@ -147,32 +132,32 @@ def washout(cfg: Config, vehicle: FloatArray) -> FloatArray:
     return cue(cfg, vehicle, algorithm="washout")
 
 
+@dataclass
+class ImplicitStats:
+    """Counts of one implicit-MPC run."""
+
+    ticks: int = 0
+    infeasible: int = 0  # online solves at θ where the mp-QP is infeasible
+
+
 def implicit(
     cfg: Config,
     vehicle: FloatArray,
     table_path: str | Path,
-    stats: online_ref.RunStats | None = None,
+    stats: ImplicitStats | None = None,
 ) -> FloatArray:
-    """Closed-loop implicit MPC (Clarabel every tick) on ``vehicle``; 19-column rows."""
+    """Closed-loop implicit MPC (Clarabel every tick) on ``vehicle``; 19-column rows. The
+    core runs the tick (θ, clamps, integration) at the tick rate of ``cfg``; only the first
+    move of each MPC axis comes from the online solve."""
     tables = _axis_tables(table_path)
-    _require_mpc(cfg, tables)
-    return online_ref.run(cfg, vehicle, ImplicitLaw(tables), boxes(tables), stats=stats)
-
-
-def explicit_reference(cfg: Config, vehicle: FloatArray, table_path: str | Path) -> FloatArray:
-    """The Python reference loop with the explicit law (reproduces the core)."""
-    tables = _axis_tables(table_path)
-    _require_mpc(cfg, tables)
-    return online_ref.run(cfg, vehicle, ExplicitLaw(tables), boxes(tables))
-
-
-def _require_mpc(cfg: Config, tables: dict[str, AxisTable]) -> None:
-    missing = [a for a in online_ref.AXES if a not in tables]
-    if missing:
-        raise McaError(
-            f"the implicit-MPC baseline needs an MPC table on every axis; missing {missing}"
-        )
-    del cfg
+    cueing = _core.Cueing(str(table_path), "mpc", tick_rate_hz=cfg.engine.tick_rate_hz)
+    rows, infeasible = cueing.run_with_law(
+        np.ascontiguousarray(vehicle, dtype=np.float64), ImplicitLaw(tables)
+    )
+    if stats is not None:
+        stats.ticks += rows.shape[0]
+        stats.infeasible += infeasible
+    return rows
 
 
 @dataclass

@@ -19,13 +19,14 @@ tilt; yaw tracks the vehicle yaw rate through the canal model with a yaw-angle p
 
 Online, the filter integrates its vestibular error models exactly (ZOH) at the tick from
 the *applied* commands, takes the platform states as measured, and its commands go through
-the core's saturation (``online_ref.Dof.saturate``), the tilt rate command reached within a
+the core's saturation (``_core.axis_bounds``), the tilt rate command reached within a
 tick as a tilt acceleration -- like the adaptive baseline. Weights are ours, hand-set for the
 default rail simulator (``OptimalWeights``); the paper tunes them per scenario.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
@@ -33,8 +34,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg, signal
 
+from mca_server import _core
 from mca_server.config import Config
-from mca_server.fidelity import online_ref, vestibular
+from mca_server.fidelity import vestibular
 
 FloatArray = NDArray[np.float64]
 
@@ -151,7 +153,7 @@ def run(cfg: Config, vehicle: FloatArray, tick_dt_s: float = 1e-3) -> FloatArray
     """The optimal filter on ``vehicle`` (n, 7); 19-column rows like the core's."""
     g = cfg.mpc.gravity_m_s2
     dt = tick_dt_s
-    d = online_ref.dofs(cfg)
+    d = _core.axis_bounds(json.dumps(cfg.to_dict()))
     laws = {
         "surge": design_translational(OptimalWeights(), g, True, dt),
         "sway": design_translational(OptimalWeights(), g, True, dt),

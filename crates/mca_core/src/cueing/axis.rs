@@ -1,9 +1,8 @@
 //! One cueing axis: its drive (explicit MPC table, classical washout or off), its linear
 //! and tilt DOF with their bounds, and the law of each supervisor mode, clamped.
 
-use super::Algorithm;
-use crate::braking::BrakingParams;
-use crate::config::{AxisModel, DofLimits, OnlineConfig, CUEING_AXES, SURGE, SWAY, YAW};
+use super::{Algorithm, FirstMove};
+use crate::config::{AxisModel, DofLimits, OnlineConfig, CUEING_AXES, SURGE, YAW};
 use crate::locate::Location;
 use crate::platform::DofState;
 use crate::saturation::{Bound, DofBounds};
@@ -81,12 +80,9 @@ fn at_neutral(s: DofState, l: &DofLimits) -> bool {
 
 /// The explicit law of table `t` for the axis state `lin` (and `tilt`) and `reference`: θ
 /// clamped into the box, then located; the first move `u` (its first `t.n_u` entries).
-pub(super) fn mpc_law(
-    t: &AxisTable,
-    lin: DofState,
-    tilt: DofState,
-    reference: f64,
-) -> ([f64; 2], Location) {
+/// θ of an MPC axis (eq. 16: `[pos, vel, tilt, tilt rate, ref]`, 1-DOF `[pos, vel, ref]`),
+/// clamped into the table's box; the first `t.n_theta` entries are used.
+fn theta_of(t: &AxisTable, lin: DofState, tilt: DofState, reference: f64) -> [f64; 5] {
     let mut theta = [0.0; 5];
     let n = t.n_theta;
     if n == 5 {
@@ -95,8 +91,18 @@ pub(super) fn mpc_law(
         theta[..3].copy_from_slice(&[lin.pos, lin.vel, reference]);
     }
     t.clamp_to_box(&mut theta[..n]);
+    theta
+}
+
+pub(super) fn mpc_law(
+    t: &AxisTable,
+    lin: DofState,
+    tilt: DofState,
+    reference: f64,
+) -> ([f64; 2], Location) {
+    let theta = theta_of(t, lin, tilt, reference);
     let mut u = [0.0; 2];
-    let loc = t.evaluate_into(&theta[..n], &mut u[..t.n_u]);
+    let loc = t.evaluate_into(&theta[..t.n_theta], &mut u[..t.n_u]);
     (u, loc)
 }
 
@@ -106,14 +112,32 @@ impl Axis {
         self.tilt.map(|(s, _)| s).unwrap_or_default()
     }
 
-    /// Law accelerations (linear, tilt) and the table location, for `Mode::Cue`.
-    fn cue_law(&mut self, reference: f64, dt_s: f64) -> (f64, Option<f64>, Option<(u32, bool)>) {
+    /// Law accelerations (linear, tilt) and the table location, for `Mode::Cue`. An MPC
+    /// axis takes its first move from `law` instead of its table when one is given (no
+    /// location then).
+    fn cue_law<'a>(
+        &mut self,
+        reference: f64,
+        dt_s: f64,
+        law: Option<(usize, &mut (dyn FirstMove + 'a))>,
+    ) -> (f64, Option<f64>, Option<(u32, bool)>) {
         let (lin, tilt) = (self.lin, self.tilt_state());
         match &mut self.drive {
             Drive::Mpc(t) => {
-                let (u, loc) = mpc_law(t, lin, tilt, reference);
+                let (u, loc) = match law {
+                    Some((axis, law)) => {
+                        let theta = theta_of(t, lin, tilt, reference);
+                        let mut u = [0.0; 2];
+                        law.first_move(axis, &theta[..t.n_theta], &mut u[..t.n_u]);
+                        (u, None)
+                    }
+                    None => {
+                        let (u, loc) = mpc_law(t, lin, tilt, reference);
+                        (u, Some((loc.region, loc.inside)))
+                    }
+                };
                 let tilt_u = (t.n_u == 2).then_some(u[1]);
-                (u[0], tilt_u, Some((loc.region, loc.inside)))
+                (u[0], tilt_u, loc)
             }
             Drive::Washout(w) => {
                 let (a, b) = w.step(reference, lin, tilt, dt_s);
@@ -124,12 +148,13 @@ impl Axis {
     }
 
     /// This tick's clamped accelerations, the bounds that set them and the table location.
-    pub(super) fn control(
+    pub(super) fn control<'a>(
         &mut self,
         mode: Mode,
         reference: f64,
         park_omega_rad_s: f64,
         dt_s: f64,
+        law: Option<(usize, &mut (dyn FirstMove + 'a))>,
     ) -> AxisTick {
         let (lin_law, tilt_law, loc) = match mode {
             Mode::Cue { ramp } => match self.drive {
@@ -145,7 +170,7 @@ impl Axis {
                     None,
                     None,
                 ),
-                _ => self.cue_law(ramp * reference, dt_s),
+                _ => self.cue_law(ramp * reference, dt_s, law),
             },
             m => (mode_law(m, self.lin, &self.lin_bounds, dt_s), None, None),
         };
@@ -205,21 +230,6 @@ pub(super) struct AxisTick {
 }
 
 /// The online cueing of all axes with its supervisor. `Send`; owns clones of the tables.
-fn dof_bounds(limits: DofLimits, t_s: f64, decel: f64, tv_s: f64, cfg: &OnlineConfig) -> DofBounds {
-    DofBounds {
-        limits,
-        braking: BrakingParams {
-            pos_max: limits.pos_max,
-            braking_time_s: t_s,
-            braking_decel: decel,
-            c_v: cfg.mpc.c_v,
-            c_u: cfg.mpc.c_u,
-        },
-        law: cfg.braking_law,
-        vel_time_constant_s: tv_s,
-    }
-}
-
 pub(super) fn build_axis(
     i: usize,
     table: &Table,
@@ -229,30 +239,9 @@ pub(super) fn build_axis(
 ) -> Result<Axis, CoreError> {
     let name = CUEING_AXES[i];
     let c = &cfg.cueing[i];
-    let l = &cfg.limits;
-    let lin_limits = [l.surge, l.sway, l.heave, l.yaw][i];
-    let lin_bounds = dof_bounds(
-        lin_limits,
-        c.braking_time_s,
-        c.braking_decel_m_s2,
-        c.velocity_time_constant_s,
-        cfg,
-    );
-    let tilt_limits = match i {
-        SURGE => Some(l.pitch),
-        SWAY => Some(l.roll),
-        _ => None,
-    };
-    let tilt = tilt_limits.map(|tl| {
-        let b = dof_bounds(
-            tl,
-            c.tilt_braking_time_s,
-            c.tilt_braking_decel_rad_s2,
-            c.tilt_rate_time_constant_s,
-            cfg,
-        );
-        (DofState::default(), b)
-    });
+    let (lin_bounds, tilt_bounds) = DofBounds::of_axis(cfg, i);
+    let tilt = tilt_bounds.map(|b| (DofState::default(), b));
+    let tilt_limits = tilt_bounds.map(|b| b.limits);
     let model = match (algorithm, c.model) {
         (_, AxisModel::Off) => AxisModel::Off,
         (Algorithm::ClassicalWashout, _) => AxisModel::Washout,

@@ -30,6 +30,15 @@ use crate::table::Table;
 use crate::CoreError;
 use axis::{build_axis, mpc_law, Axis, AxisTick, Drive, Mode, PARK_OMEGA_TIMES};
 
+/// A first move that replaces the tables' explicit law on every MPC axis, e.g. the same
+/// mp-QP solved online (the implicit-MPC baseline): everything else of the tick (θ, box
+/// clamp, saturation, supervisor, integration) stays the core's own.
+pub trait FirstMove {
+    /// Write the first move `u` (`n_u` entries) of cueing axis `axis` (`config::SURGE`..) at
+    /// the clamped parameter vector `theta`.
+    fn first_move(&mut self, axis: usize, theta: &[f64], u: &mut [f64]);
+}
+
 /// Which law drives the cueing axes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Algorithm {
@@ -149,6 +158,19 @@ impl Cueing {
 
     /// Advance one tick. Allocation-free. Writes the command; returns diagnostics.
     pub fn tick(&mut self, out: &mut PlatformCommand) -> TickInfo {
+        self.tick_by(out, None)
+    }
+
+    /// As [`Cueing::tick`], with the first move of every MPC axis from `law`.
+    pub fn tick_with(&mut self, out: &mut PlatformCommand, law: &mut dyn FirstMove) -> TickInfo {
+        self.tick_by(out, Some(law))
+    }
+
+    fn tick_by(
+        &mut self,
+        out: &mut PlatformCommand,
+        mut law: Option<&mut (dyn FirstMove + '_)>,
+    ) -> TickInfo {
         let dt = self.dt_s;
         let neutral = self.axes.iter().all(Axis::at_neutral);
         self.supervisor
@@ -175,7 +197,7 @@ impl Cueing {
         };
         let mut fallback = false;
         for (i, axis) in self.axes.iter_mut().enumerate() {
-            let t = axis.control(mode, refs[i], park, dt);
+            let t = axis.control(mode, refs[i], park, dt, law.as_deref_mut().map(|l| (i, l)));
             if let Some((region, inside)) = t.loc {
                 info.region[i] = region as i32;
                 info.inside[i] = inside;

@@ -1,13 +1,14 @@
-"""A Python reference of the core's online cueing loop, with a pluggable law.
+"""An independent Python oracle of the core's online cueing loop, with a pluggable law.
 
-It mirrors ``crates/mca_core/src/{cueing,saturation,braking,platform}.rs`` for offline,
-unsupervised cueing (state Running, ramp 1): per tick and axis, θ from the platform state
-and the held reference (surge ``fx``, sway ``fy``, heave ``fz - g``, yaw ``r``), clamped
-into the table's box; the law's first move; the seed's bounds (braking law of table 2 or
-eq. 12/14, the velocity-limit law, ±a_max) and the viability guard; exact double-integrator
-integration at the tick. Its job is the *implicit* MPC baseline: the same loop with the law
-replaced by an online Clarabel solve of the table's own mp-QP (``baselines``). Running it
-with the explicit law reproduces the core (checked in ``tests/test_baselines.py``).
+Written from docs/saturation.md and the seed, not called by the product: it re-derives
+``crates/mca_core/src/{cueing,saturation,braking,platform}.rs`` for offline, unsupervised
+cueing (state Running, ramp 1): per tick and axis, θ from the platform state and the held
+reference (surge ``fx``, sway ``fy``, heave ``fz - g``, yaw ``r``), clamped into the table's
+box; the law's first move; the seed's bounds (braking law of table 2 or eq. 12/14, the
+velocity-limit law, ±a_max) and the viability guard; exact double-integrator integration at
+the tick. ``tests/test_baselines.py`` checks that the core (and the core with an external
+law, ``_core.Cueing.run_with_law``) reproduces it, and that ``_core.axis_bounds`` saturates
+as ``Dof.saturate`` does.
 """
 
 from __future__ import annotations
