@@ -2,21 +2,24 @@
 
     python tools/soak.py [--minutes 10] [--realtime-priority 0] [--out out/soak]
 
-Starts ``mca serve`` as its own process (default config, cached default table) and, in this
-process, a simulator that publishes the built-in drives back to back at 1 kHz over Zenoh on
-loopback. Engages, runs, parks, stops the server, then audits the log with ``mca replay``.
-Like an operator, it engages again whenever the server went idle (a stall of the machine
-longer than ``supervisor.stale_timeout_s`` parks it on stale input) and counts those parks.
+Starts ``mca serve`` as its own process (default config, cached default table) and
+``mca probe`` as another, simulator and platform at once: it publishes the built-in drives
+back to back at 1 kHz over Zenoh on loopback, engages, parks, and stamps every send and
+every command received with one clock (the outside view). Like an operator, it engages
+again whenever the server parked on its own, and counts those parks. Then the server stops
+and ``mca replay`` audits its log (the inside view); both views are printed.
 
 Baseline in the same run: before the soak, ``cyclictest`` (Debian ``rt-tests``, the
 reference wake-up latency test: SCHED_FIFO 80, memory locked, 1 ms absolute timer) measures
 what this machine itself allows for ``--baseline-s`` seconds; its wake-ups later than 2 ms
 are the floor under the server's late ticks.
 Prints: late ticks (> 2 ms) and the worst lateness, input→command latency p50/p99/p99.9/max
-from the MCAP, lost samples, the server's RSS after warm-up and at the end, the log size
-and the audit time. Exit code 1 if a target is missed:
-no tick later than 2 ms, latency p99 <= 1 ms, 0 lost samples, RSS growth < 1 MB after
-warm-up, audit <= 10 s (for a 10-minute log).
+from the MCAP (server receive → publish), the probe's latency (its send → its receipt of
+the first command that used the sample) with its split, unrequested parks and the server's
+CPU, lost samples, the server's RSS after warm-up and at the end, the log size and the
+audit time. Exit code 1 if a target is missed: no tick later than 2 ms, latency p99 <= 1 ms
+(inside), p50 <= 250 us, p99 <= 1.5 ms, p99.9 <= 5 ms (outside), no unrequested park,
+0 lost samples, RSS growth < 1 MB after warm-up, audit <= 10 s (for a 10-minute log).
 """
 
 from __future__ import annotations
@@ -29,20 +32,17 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
-import zenoh
 
 from mca_server import config
 from mca_server.drives import scenarios
 from mca_server.log.replay import replay
-from mca_server.service.sim import publish_drive
+from mca_server.service import probe_report
+from mca_server.service.probe import ProbeRecord
 from mca_server.service.table_choice import cached_table_for
-from mca_server.service.zenoh_config import client_config
-from mca_server.wire.keys import RigKeys
 
 
 def _free_port() -> int:
@@ -102,13 +102,6 @@ def _drive(minutes: float) -> np.ndarray:
     return drive[drive[:, 0] < minutes * 60.0]
 
 
-def _control(session: zenoh.Session, key: str, req: str) -> dict[str, object]:
-    r = next(iter(session.get(key, payload=req, timeout=3.0)))
-    ok = r.ok
-    payload = ok.payload if ok is not None else r.err.payload  # type: ignore[union-attr]
-    return dict(json.loads(payload.to_string()))
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0)
@@ -149,53 +142,41 @@ def main() -> int:
         if server.poll() is not None:
             return 2
         time.sleep(0.05)
-    keys = RigKeys(cfg.service.prefix, rig)
-    session = zenoh.open(client_config(ep))
-    time.sleep(0.3)
-    result: dict[str, object] = {}
-
-    def sim() -> None:
-        result["sim"] = publish_drive(
-            session, keys, drive, rate_hz=1000.0, first_seq=1,
-            realtime_priority=max(0, args.realtime_priority - 10),
-        )  # fmt: skip
-
-    t = threading.Thread(target=sim, daemon=True)
-    t.start()
-    time.sleep(0.3)
-    print("engage:", _control(session, keys.control, "engage"), flush=True)
-    state = {"now": "engaging"}
-    status_sub = session.declare_subscriber(
-        keys.status, lambda s: state.update(now=json.loads(s.payload.to_string())["state"])
-    )
+    drive_csv = out / "soak_drive.csv"
+    scenarios.save_csv(drive_csv, drive)
+    record_path = out / "probe.npz"
+    record_path.unlink(missing_ok=True)
+    # The simulator and the platform: `mca probe` in a process of its own. Like an operator,
+    # it engages again whenever the server parked on its own, and counts those parks.
+    probe = subprocess.Popen(
+        [sys.executable, "-m", "mca_server", "probe", str(drive_csv), "--config", str(cfg_path),
+         "--connect", ep, "--first-seq", "1", "--re-engage", "--record", str(record_path),
+         "--realtime-priority", str(max(0, args.realtime_priority - 10)), "--json"],
+        stdout=subprocess.DEVNULL,
+    )  # fmt: skip
     t_start = time.monotonic()
     rss: list[tuple[float, int]] = []
-    re_engaged, next_rss, last_engage = 0, 0.0, time.monotonic()
-    while t.is_alive():
+    next_rss = 0.0
+    while probe.poll() is None:
         now = time.monotonic()
         if now - t_start >= next_rss:
             rss.append((now - t_start, _rss_kb(server.pid)))
             next_rss += 5.0
-        # parked on stale input: the operator engages again (statuses older than the last
-        # engage may still say idle, hence the second's grace)
-        if state["now"] == "idle" and now - last_engage > 1.0:
-            re_engaged += 1
-            last_engage = now
-            _control(session, keys.control, "engage")
-        t.join(timeout=0.2)
-    status_sub.undeclare()  # type: ignore[no-untyped-call]
-    print("park:", _control(session, keys.control, "park"), flush=True)
-    time.sleep(cfg.supervisor.park_time_s + 0.5)
+        time.sleep(0.2)
     rss.append((time.monotonic() - t_start, _rss_kb(server.pid)))
-    session.close()  # type: ignore[no-untyped-call]
     server.send_signal(signal.SIGTERM)
     server.wait(timeout=30)
+    if not record_path.exists():
+        print(f"the probe failed (exit {probe.returncode})")
+        return 2
     t0 = time.perf_counter()
     rep = replay(log)
     audit_s = time.perf_counter() - t0
     after = [kb for ts, kb in rss if ts >= args.warmup_s] or [rss[-1][1]]
     growth_kb = after[-1] - after[0]
     lat = rep["latency_us"]
+    outside = probe_report.summarise(ProbeRecord.load(record_path), log)
+    o_lat = outside["latency_us"]
     figures = {
         "minutes": args.minutes,
         "ticks": rep["ticks"],
@@ -216,14 +197,20 @@ def main() -> int:
         "audit_s": rep["audit_time_s"],
         "determinism_s": rep["determinism_time_s"],
         "replay_total_s": round(audit_s, 2),
-        "sim_max_send_late_us": getattr(result.get("sim"), "max_late_us", None),
-        "stale_parks_re_engaged": re_engaged,
+        "outside": outside,
         "machine_floor": floor,
     }
     print(json.dumps(figures, indent=1))
+    print("\n".join(probe_report.text(outside)))
+    print(f"inside view (the log's audit), server receive -> publish, us: {lat}")
     targets = {
         "no tick later than 2 ms": rep["late_ticks"] == 0,
-        "latency p99 <= 1 ms": lat["p99"] is not None and lat["p99"] <= 1000.0,
+        "latency p99 <= 1 ms (inside view)": lat["p99"] is not None and lat["p99"] <= 1000.0,
+        "outside view p50 <= 250 us, p99 <= 1.5 ms, p99.9 <= 5 ms": o_lat["p50"] is not None
+        and o_lat["p50"] <= 250.0
+        and o_lat["p99"] <= 1500.0
+        and o_lat["p999"] <= 5000.0,
+        "no unrequested park": outside["unrequested_parks"] == 0,
         "0 lost samples": rep["lost_samples"] == 0,
         "RSS growth < 1 MB after warm-up": growth_kb < 1024,
         "audit <= 10 s per 10 min": rep["audit_time_s"] <= 10.0 * max(args.minutes, 1e-9) / 10.0,

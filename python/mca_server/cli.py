@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "cue": "cue a vehicle drive CSV into 1 kHz platform commands (offline)",
     "serve": "run the real-time cueing server (Zenoh in/out, MCAP log)",
     "sim": "publish a built-in manoeuvre or a CSV drive as vehicle motion over Zenoh",
+    "probe": "measure a running server from outside: latency, its split, parks, CPU (one clock)",
     "demo": "one command: server + simulated drive over Zenoh, MCAP log, audit, plot",
     "replay": "audit a server log: latency, jitter, losses, determinism; re-cue it",
     "log": "log tools: 'recover' salvages a truncated MCAP log",
@@ -47,7 +48,7 @@ def _parser(argv: Sequence[str]) -> argparse.ArgumentParser:
 
 #: Commands that hold a zenoh session: run as the program, they end the process without
 #: interpreter finalization (``_exit_now``).
-EXIT_AT_ONCE = frozenset({"serve", "sim"})
+EXIT_AT_ONCE = frozenset({"serve", "sim", "probe"})
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -128,7 +128,8 @@ pub struct TickInfo {
 pub enum RejectReason {
     /// A NaN or an infinity in the time stamp or a value.
     NonFinite,
-    /// |specific force| or |angular rate| above the configured maximum.
+    /// The magnitude (Euclidean norm) of the specific force or of the angular rate above
+    /// the configured maximum.
     OutOfRange,
     /// Same seq as the last accepted sample.
     Duplicate,
@@ -164,6 +165,11 @@ pub struct Counters {
 
 /// Check one sample against the limits and the last accepted seq (None = none yet).
 /// Order: non-finite, then out of range, then duplicate / out of order.
+///
+/// The range check bounds the magnitude of each vector, `|f| = √(fx² + fy² + fz²)` and
+/// `|ω|`, not each component: a plausibility check of a physical quantity must not depend
+/// on the frame's orientation (per component, a vector along a diagonal would pass with
+/// √3 times the limit).
 pub fn validate(
     s: &VehicleSample,
     last_seq: Option<u64>,
@@ -174,9 +180,7 @@ pub fn validate(
     let w = &s.angular_rate_rad_s;
     let verdict = if !(s.t_s.is_finite() && f.iter().chain(w).all(|x| x.is_finite())) {
         Some(RejectReason::NonFinite)
-    } else if f.iter().any(|x| x.abs() > max_specific_force_m_s2)
-        || w.iter().any(|x| x.abs() > max_angular_rate_rad_s)
-    {
+    } else if norm(f) > max_specific_force_m_s2 || norm(w) > max_angular_rate_rad_s {
         Some(RejectReason::OutOfRange)
     } else {
         match last_seq {
@@ -186,4 +190,36 @@ pub fn validate(
         }
     };
     verdict.map_or(InputVerdict::Accepted, InputVerdict::Rejected)
+}
+
+fn norm(v: &[f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(f: [f64; 3], w: [f64; 3]) -> VehicleSample {
+        VehicleSample {
+            seq: 1,
+            t_s: 0.0,
+            specific_force_m_s2: f,
+            angular_rate_rad_s: w,
+        }
+    }
+
+    #[test]
+    fn range_check_bounds_the_magnitude_not_each_component() {
+        let ok = InputVerdict::Accepted;
+        let range = InputVerdict::Rejected(RejectReason::OutOfRange);
+        let v = |f: [f64; 3], w: [f64; 3]| validate(&sample(f, w), None, 30.0, 10.0);
+        // 20 m/s² on each axis: every component is below 30, the magnitude 34.6 is not
+        assert_eq!(v([20.0, 20.0, 20.0], [0.0; 3]), range);
+        assert_eq!(v([0.0, -29.9, 0.0], [0.0; 3]), ok);
+        assert_eq!(v([18.0, 0.0, 24.0], [0.0; 3]), ok);
+        assert_eq!(v([18.0, 0.1, 24.0], [0.0; 3]), range);
+        assert_eq!(v([0.0; 3], [6.0, 0.0, -8.0]), ok);
+        assert_eq!(v([0.0; 3], [6.0, 6.0, 6.0]), range);
+    }
 }

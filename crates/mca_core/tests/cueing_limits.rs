@@ -147,7 +147,9 @@ fn sustained_extreme_input_hits_the_bounds_but_not_the_limits() {
         let s = VehicleSample {
             seq: k + 1,
             t_s: k as f64 * 1e-3,
-            specific_force_m_s2: [29.0 * sign, -29.0 * sign, 9.81 + 20.0 * sign],
+            // |f| ≤ 29.1 m/s² (the range check bounds the magnitude, 30): every reference is
+            // still far outside its table's box (surge/sway 6, heave 4 m/s²)
+            specific_force_m_s2: [15.0 * sign, -15.0 * sign, 9.81 + 10.0 * sign],
             angular_rate_rad_s: [0.0, 0.0, 9.0 * sign],
         };
         assert_eq!(cue.push_input(&s), InputVerdict::Accepted);

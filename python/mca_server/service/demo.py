@@ -2,11 +2,13 @@
 
 1. builds (or loads from the cache) the default table;
 2. starts ``mca serve`` as its own process (own Zenoh session, loopback, a free port);
-3. starts ``mca sim`` as a process of its own, which publishes the ISO 3888-1 double lane
-   change at 1 kHz (a lead-in at rest, the manoeuvre, a short hold); this process engages
-   once the samples flow and parks after the drive;
+3. starts ``mca probe`` as a process of its own, simulator and platform at once: it
+   publishes the ISO 3888-1 double lane change at 1 kHz (a lead-in at rest, the manoeuvre,
+   a short hold), engages, parks after the drive and stamps every send and every command
+   received with one clock;
 4. stops the server (SIGTERM: the MCAP log ``DIR/demo.mcap`` is finished);
-5. runs the replay audit (latency, late ticks, losses, limits, determinism);
+5. runs the replay audit (latency, late ticks, losses, limits, determinism): the inside
+   view, beside the probe's outside view (``mca_server.service.probe_report``);
 6. compares the fidelity with the classical washout (offline cueing of the same drive);
 7. writes ``DIR/demo.png`` and ``DIR/demo.json`` and prints a short summary.
 """
@@ -23,16 +25,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import zenoh
 
 from mca_server import config as config_mod
 from mca_server.drives import scenarios
 from mca_server.errors import McaError
 from mca_server.fidelity import metrics
 from mca_server.log.replay import decode, replay
-from mca_server.service.zenoh_config import client_config
+from mca_server.service import probe_report
+from mca_server.service.probe import ProbeRecord
 from mca_server.wire import protocol
-from mca_server.wire.keys import RigKeys
 
 DRIVE = "double_lane_change"
 _TAIL = 500  # samples of the last row sent after the drive, before `park`
@@ -42,47 +43,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-def _control(session: zenoh.Session, keys: RigKeys, req: str) -> dict[str, Any]:
-    replies = list(session.get(keys.control, payload=req, timeout=3.0))
-    if not replies:
-        raise McaError(f"demo: no reply to '{req}' from the server")
-    r = replies[0]
-    body = r.ok.payload if r.ok is not None else r.err.payload  # type: ignore[union-attr]
-    return dict(json.loads(body.to_string()), ok=r.ok is not None)
-
-
-def _wait_inputs(session: zenoh.Session, keys: RigKeys, timeout_s: float) -> None:
-    """Wait until the server reports accepted vehicle-motion samples (in its status)."""
-    sub = session.declare_subscriber(keys.status, zenoh.handlers.RingChannel(16))
-    deadline = time.monotonic() + timeout_s
-    try:
-        while time.monotonic() < deadline:
-            s = sub.try_recv()
-            if s is None:
-                time.sleep(0.01)
-            elif json.loads(s.payload.to_string())["counters"]["accepted"] > 0:
-                return
-        raise McaError("demo: the server received no vehicle motion from the simulator")
-    finally:
-        sub.undeclare()  # type: ignore[no-untyped-call]
-
-
-def _wait_state(session: zenoh.Session, keys: RigKeys, state: str, timeout_s: float) -> None:
-    sub = session.declare_subscriber(keys.status, zenoh.handlers.RingChannel(16))
-    deadline = time.monotonic() + timeout_s
-    try:
-        while time.monotonic() < deadline:
-            s = sub.try_recv()
-            if s is None:
-                time.sleep(0.01)
-                continue
-            if json.loads(s.payload.to_string())["state"] == state:
-                return
-        raise McaError(f"demo: the server did not reach '{state}' in {timeout_s} s")
-    finally:
-        sub.undeclare()  # type: ignore[no-untyped-call]
 
 
 def run_demo(
@@ -111,7 +71,6 @@ def run_demo(
         base_text + '\n[service]\nrig = "demo"\n\n[engine]\nrealtime_priority = 50\n'
     )
     cfg = config_mod.load(cfg_path)
-    keys = RigKeys(cfg.service.prefix, cfg.service.rig)
     log = out / "demo.mcap"
     ready = out / ".ready.json"
     ready.unlink(missing_ok=True)
@@ -137,33 +96,29 @@ def run_demo(
         feed[:, 0] = np.arange(feed.shape[0]) / 1000.0  # one clock for lead-in, drive, hold
         feed_csv = out / "demo_drive.csv"
         scenarios.save_csv(feed_csv, feed)
-        session = zenoh.open(client_config(endpoint))
-        try:
-            # The simulator is a process of its own (as a real one would be): a publisher
-            # thread here would share this process's GIL and stall when the machine is busy.
-            sim = subprocess.Popen(
-                [sys.executable, "-m", "mca_server", "sim", str(feed_csv), "--config",
-                 str(cfg_path), "--connect", endpoint, "--first-seq", "1",
-                 "--realtime-priority", "40", "--wait", "0.3"],
-                stdout=subprocess.PIPE, text=True,
-            )  # fmt: skip
-            _wait_inputs(session, keys, timeout_s=30.0)
-            say(f"mca demo: engage: {_control(session, keys, 'engage')}", flush=True)
-            say(f"mca demo: driving the {DRIVE} ({drive[-1, 0]:.1f} s) ...", flush=True)
-            sim_out, _ = sim.communicate(timeout=feed.shape[0] / 1000.0 + 60.0)
-            if sim.returncode != 0:
-                raise McaError(f"demo: the simulator failed (exit {sim.returncode})")
-            say(f"  {sim_out.strip()}", flush=True)
-            say(f"mca demo: park: {_control(session, keys, 'park')}", flush=True)
-            _wait_state(session, keys, "idle", cfg.supervisor.park_time_s + 2.0)
-        finally:
-            session.close()  # type: ignore[no-untyped-call]
+        record_path = out / "probe.npz"
+        record_path.unlink(missing_ok=True)
+        # The simulator and the platform are a process of their own (as real ones would
+        # be): `mca probe` sends the drive, engages, parks, and stamps every send and every
+        # command received with one clock, the outside view of the run.
+        probe = subprocess.Popen(
+            [sys.executable, "-m", "mca_server", "probe", str(feed_csv), "--config",
+             str(cfg_path), "--connect", endpoint, "--first-seq", "1", "--lead-s", "0",
+             "--tail-s", "0", "--idle-s", "1", "--realtime-priority", "40", "--record",
+             str(record_path), "--json"],
+            stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        say(f"mca demo: driving the {DRIVE} ({drive[-1, 0]:.1f} s) ...", flush=True)
+        probe_out, _ = probe.communicate(timeout=feed.shape[0] / 1000.0 + 60.0)
+        if not record_path.exists():
+            raise McaError(f"demo: the probe failed (exit {probe.returncode}): {probe_out}")
     finally:
         if server.poll() is None:
             server.send_signal(signal.SIGTERM)
         server.wait(timeout=30)
     say("mca demo: auditing the log ...", flush=True)
     audit = replay(log)
+    outside = probe_report.summarise(ProbeRecord.load(record_path), log)
     fidelity = _fidelity(log, feed, n_lead, drive, cfg0, table)
     summary = {
         "log": str(log),
@@ -181,6 +136,7 @@ def run_demo(
         "deterministic": audit["deterministic"],
         "states": audit["state_changes"],
         "fidelity": fidelity,
+        "outside": outside,
         "wall_time_s": round(time.monotonic() - t_start, 1),
     }
     _plot(log, feed, drive, cfg0, table, out / "demo.png", summary)
@@ -287,10 +243,11 @@ def print_summary(s: dict[str, Any]) -> None:
     lat, f = s["latency_us"], s["fidelity"]
     print(f"mca demo: done in {s['wall_time_s']} s; log {s['log']}, plot {s['plot']}")
     print(f"  ticks {s['ticks']}, states {' '.join(s['states'])}")
-    print(f"  input->command latency us: p50 {lat['p50']} p99 {lat['p99']} p99.9 {lat['p999']} "
-          f"max {lat['max']}; late ticks (>2 ms) {s['late_ticks']} "
-          f"(worst {s['max_lateness_us']} us)")  # fmt: skip
+    print(f"  inside view (the log's audit), server receive -> publish, us: p50 {lat['p50']} "
+          f"p99 {lat['p99']} p99.9 {lat['p999']} max {lat['max']}; "
+          f"late ticks (>2 ms) {s['late_ticks']} (worst {s['max_lateness_us']} us)")  # fmt: skip
     kept = s["limit_violations"] == 0 and s["commands_finite"]
+    print("\n".join("  " + line for line in probe_report.text(s["outside"])))
     print(f"  lost samples {s['lost_samples']}, rejected {s['rejected_samples']}; limits kept: "
           f"{kept}; deterministic: {s['deterministic']}")  # fmt: skip
     print(f"  fidelity (RMS specific-force error, offline, same drive): explicit MPC "

@@ -20,6 +20,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import json
+import os
 import sys
 import threading
 import time
@@ -109,6 +110,7 @@ class Server:
             "table_path": str(self.table_path),
             "table_hash": self.table_hash,
             "tick_rate_hz": self.cfg.engine.tick_rate_hz,
+            "pid": os.getpid(),  # the server's CPU, for `mca probe` on the same machine
             "config": self.cfg.to_dict(),
         }
 
