@@ -89,8 +89,12 @@ SUPERVISOR = {
     "stale_timeout_s": Key(0.05, 0.002, 10.0, "s", "input older than this -> soft stop"),
     "engage_time_s": Key(2.0, 0.05, 60.0, "s", "duration of the engage ramp"),
     "park_time_s": Key(4.0, 0.05, 120.0, "s", "upper bound on the parking manoeuvre"),
-    "max_specific_force_m_s2": Key(30.0, 1.0, 1000.0, "m/s^2", "|input| above -> rejected"),
-    "max_angular_rate_rad_s": Key(10.0, 0.1, 1000.0, "rad/s", "|input rate| above -> rejected"),
+    "max_specific_force_m_s2": Key(
+        30.0, 1.0, 1000.0, "m/s^2", "input rejected if the magnitude of its specific force is above"
+    ),
+    "max_angular_rate_rad_s": Key(
+        10.0, 0.1, 1000.0, "rad/s", "input rejected if the magnitude of its angular rate is above"
+    ),
 }
 ENGINE = {
     "tick_rate_hz": Key(1000.0, 10.0, 10000.0, "Hz", "online tick rate"),
