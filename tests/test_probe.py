@@ -71,6 +71,10 @@ def test_probe_against_a_real_server(tmp_path: Path, server: Any) -> None:
     changes = [c.split("@")[0] for c in s["state_changes"]]
     assert changes[:4] == ["idle->engaging", "engaging->running", "running->parking",
                            "parking->idle"], changes  # fmt: skip
+    # every state change in the server's /events says why
+    reasons = [r.split(": ", 1)[1] for r in s["state_reasons"]]
+    assert reasons[:3] == ["engage requested", "engage ramp done", "park requested"], reasons
+    assert reasons[3] in ("at neutral", "park time elapsed"), reasons
     lat = s["latency_us"]
     assert all(math.isfinite(lat[k]) and 0 < lat[k] < 1e6 for k in ("p50", "p99", "max")), lat
     assert lat["p50"] <= lat["p99"] <= lat["max"]
@@ -99,3 +103,13 @@ def test_probe_record_round_trip_and_split_without_log(tmp_path: Path, server: A
     assert alone["split"]["source"].startswith("command stamp_ns")
     assert alone["split"]["samples"] == with_log["latency_samples"]
     assert "tick_lateness_log" not in alone
+
+
+def test_a_40_ms_sender_pause_does_not_park(tmp_path: Path, server: Any) -> None:
+    """Hold, then act: a gap shorter than the stale timeout holds the last reference."""
+    ep, cfg, log, doc = server
+    assert doc["config"]["supervisor"]["stale_timeout_s"] > 0.08  # well above the pause
+    code, s = _probe(tmp_path, ep, cfg, log, "--pause-ms", "40")
+    assert s["sender"]["gap_ms"]["max"] >= 40.0, s["sender"]
+    assert s["unrequested_parks"] == 0, s["unrequested"]
+    assert code == 0

@@ -4,7 +4,9 @@
 
 Starts ``mca serve`` (default config, its cached table, realtime priority 0 as a new user
 runs it) on a free loopback port, then runs ``mca probe --json --log`` as a process of its
-own, ``--runs`` times in each condition:
+own, ``--runs`` times in each condition below. ``--server-python PY`` runs the server with
+another interpreter, i.e. another install of mca (the baseline, measured in the same run
+with the same probe).
 
 - ``quiet``: nothing else started by this tool;
 - ``busy``: one busy process beside it (``python -c 'while 1: pass'``, ended after the run);
@@ -58,6 +60,7 @@ def main() -> int:
     ap.add_argument("--drive", default="double_lane_change")
     ap.add_argument("--conditions", default="quiet,busy,100hz")
     ap.add_argument("--out", default="out/probe")
+    ap.add_argument("--server-python", help="interpreter of the server (default: this one)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -65,24 +68,18 @@ def main() -> int:
     cfg_path = out / "bench.toml"
     cfg_path.write_text(config.default_text() + f'\n[service]\nrig = "{rig}"\n')
     cfg = config.load(cfg_path)
-    table = cached_table_for(cfg)
+    # another interpreter's server picks its own cached table (its defaults may differ)
+    table = [] if args.server_python else ["--table", str(cached_table_for(cfg))]
     ep = f"tcp/127.0.0.1:{_free_port()}"
     log, ready = out / "bench.mcap", out / "ready.json"
     ready.unlink(missing_ok=True)
+    serve = ["serve", "--config", str(cfg_path), *table, "--log", str(log), "--listen", ep]
     server = subprocess.Popen(
         [
-            sys.executable,
+            args.server_python or sys.executable,
             "-m",
             "mca_server",
-            "serve",
-            "--config",
-            str(cfg_path),
-            "--table",
-            str(table),
-            "--log",
-            str(log),
-            "--listen",
-            ep,
+            *serve,
             "--ready-file",
             str(ready),
         ],
@@ -101,7 +98,7 @@ def main() -> int:
                     busy = subprocess.Popen([sys.executable, "-c", "while 1: pass"])
                 try:
                     rate_hz = 100.0 if cond == "100hz" else 1000.0
-                    s = _probe(ep, log, args.drive, rate_hz, cfg_path)
+                    s = _probe(ep, log, args.drive, rate_hz, cfg_path, server.pid)
                 finally:
                     if busy is not None:
                         busy.kill()
@@ -119,23 +116,12 @@ def main() -> int:
     return 0
 
 
-def _probe(ep: str, log: Path, drive: str, rate_hz: float, cfg_path: Path) -> dict[str, Any]:
-    cmd = [
-        sys.executable,
-        "-m",
-        "mca_server",
-        "probe",
-        drive,
-        "--connect",
-        ep,
-        "--log",
-        str(log),
-        "--rate-hz",
-        f"{rate_hz:g}",
-        "--config",
-        str(cfg_path),
-        "--json",
-    ]
+def _probe(
+    ep: str, log: Path, drive: str, rate_hz: float, cfg_path: Path, pid: int
+) -> dict[str, Any]:
+    args = ["probe", drive, "--connect", ep, "--log", str(log), "--rate-hz", f"{rate_hz:g}"]
+    args += ["--config", str(cfg_path), "--pid", str(pid), "--json"]
+    cmd = [sys.executable, "-m", "mca_server", *args]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     if not out.stdout.strip():
         raise SystemExit(f"probe failed ({out.returncode}): {out.stderr[-2000:]}")

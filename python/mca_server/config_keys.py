@@ -86,7 +86,16 @@ WASHOUT = {
     "rate_omega_rad_s": Key(0.2, 0.0, 100.0, "rad/s", "omega_b of the yaw-rate high-pass"),
 }
 SUPERVISOR = {
-    "stale_timeout_s": Key(0.05, 0.002, 10.0, "s", "input older than this -> soft stop"),
+    # hold, then act (docs/service.md §2): the default outlasts the host stalls of a shared
+    # machine (docs/service.md §6) and sits in ros2_control's 0.1-0.5 s input timeouts
+    "stale_timeout_s": Key(
+        0.25,
+        0.002,
+        10.0,
+        "s",
+        "no accepted input for this long -> park; the last input is held unchanged for the "
+        "first half and decays to zero over the second",
+    ),
     "engage_time_s": Key(2.0, 0.05, 60.0, "s", "duration of the engage ramp"),
     "park_time_s": Key(4.0, 0.05, 120.0, "s", "upper bound on the parking manoeuvre"),
     "max_specific_force_m_s2": Key(

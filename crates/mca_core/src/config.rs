@@ -359,7 +359,7 @@ mod tests {
         assert_eq!(c.cueing[YAW].model, AxisModel::OneDof);
         assert_eq!(c.mpc.c_u, 0.45);
         assert_eq!(c.washout[HEAVE].tilt_gain, 0.0);
-        assert_eq!(c.supervisor.stale_timeout_s, 0.05);
+        assert_eq!(c.supervisor.stale_timeout_s, 0.25);
         assert_eq!(c.engine.tick_rate_hz, 1000.0);
     }
 

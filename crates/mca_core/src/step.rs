@@ -10,7 +10,7 @@ use std::borrow::Borrow;
 
 use crate::cueing::{Cueing, FirstMove};
 use crate::sample::{InputVerdict, PlatformCommand, TickInfo, VehicleSample};
-use crate::supervisor::{ControlRequest, SupervisorState};
+use crate::supervisor::{ControlRequest, SupervisorState, TransitionCause};
 
 /// Receives what one [`step`] does, in order. Every method has an empty default.
 pub trait StepEvents<T> {
@@ -18,8 +18,8 @@ pub trait StepEvents<T> {
     fn request(&mut self, _request: ControlRequest, _accepted: bool) {}
     /// An input was validated; it is the reference of this tick when accepted.
     fn input(&mut self, _input: &T, _verdict: InputVerdict) {}
-    /// The supervisor state changed (by a request or by the tick's update).
-    fn state(&mut self, _from: SupervisorState, _to: SupervisorState) {}
+    /// The supervisor state changed (by a request or by the tick's update), for `_cause`.
+    fn state(&mut self, _from: SupervisorState, _to: SupervisorState, _cause: TransitionCause) {}
 }
 
 /// A sink that ignores everything.
@@ -56,7 +56,7 @@ pub fn step_with<T: Borrow<VehicleSample>>(
         events.request(request, accepted);
         let now = cueing.state();
         if now != last_state {
-            events.state(last_state, now);
+            events.state(last_state, now, cueing.transition_cause());
             last_state = now;
         }
     }
@@ -69,7 +69,7 @@ pub fn step_with<T: Borrow<VehicleSample>>(
         None => cueing.tick(command),
     };
     if info.state != last_state {
-        events.state(last_state, info.state);
+        events.state(last_state, info.state, cueing.transition_cause());
     }
     info
 }

@@ -6,6 +6,7 @@ use std::time::Duration;
 use mca_core::cueing::Cueing;
 use mca_core::engine::{Engine, EngineConfig, EngineEvent, RealtimeStatus};
 use mca_core::sample::VehicleSample;
+use mca_core::supervisor::TransitionCause;
 use numpy::PyArray2;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -263,11 +264,20 @@ fn event_dict<'py>(py: Python<'py>, event: &EngineEvent) -> PyResult<Bound<'py, 
             d.set_item("request", names::request_name(request))?;
             d.set_item("accepted", accepted)?;
         }
-        EngineEvent::State { tick, from, to } => {
+        EngineEvent::State {
+            tick,
+            from,
+            to,
+            cause,
+        } => {
             d.set_item("kind", "state")?;
             d.set_item("tick", tick)?;
             d.set_item("from", names::state(from))?;
             d.set_item("to", names::state(to))?;
+            d.set_item("reason", cause.to_string())?;
+            if let TransitionCause::StaleInput { input_age_s } = cause {
+                d.set_item("input_age_ms", input_age_s * 1e3)?;
+            }
         }
     }
     Ok(d)

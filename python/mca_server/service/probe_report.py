@@ -134,11 +134,20 @@ def _parks(record: ProbeRecord, server: dict[str, np.ndarray] | None) -> dict[st
         changes.append(f"{names[a]}->{names[b]}@{k}")
         if a in _LEAVING and b in _STOPPED and not any(abs(k - t) <= 2 for t in asked):
             unrequested.append(_blame(record, i, k, server))
-    return {
+    out: dict[str, Any] = {
         "state_changes": changes,
         "unrequested_parks": len(unrequested),
         "unrequested": unrequested,
     }
+    if server is not None and changes:
+        # the server's own account of each change in the probe's window (/events)
+        first, last = int(tick.min()), int(tick.max())
+        out["state_reasons"] = [
+            f"{e.get('from')}->{e.get('to')}@{e.get('tick')}: {e.get('reason', '?')}"
+            for e in server["events"]
+            if e.get("kind") == "state" and first <= int(e.get("tick", -1)) <= last
+        ]
+    return out
 
 
 def _max_gap_ms(stamps: np.ndarray, start_ns: int, end_ns: int) -> float | None:
@@ -286,6 +295,8 @@ def text(s: dict[str, Any]) -> list[str]:
         f"  unrequested parks: {s['unrequested_parks']} {s['unrequested'] or ''}; "
         f"states {' '.join(s['state_changes'])}"
     )
+    if s.get("state_reasons"):
+        lines.append(f"  state changes (server's /events): {'; '.join(s['state_reasons'])}")
     lines.append(
         f"  command spacing at the probe, ms: {_ms(c['spacing_ms'], 1.0)}; "
         f"gaps > 2 ms: {c['gaps_over_2ms']}"

@@ -29,7 +29,8 @@ pub(super) enum Drive {
 /// What the supervisor lets the axes do this tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum Mode {
-    /// Cue, the reference scaled by the engage ramp (0 → 1).
+    /// Cue, the reference scaled by the engage ramp times the hold weight of a gap in the
+    /// input (each 0 → 1).
     Cue {
         ramp: f64,
     },

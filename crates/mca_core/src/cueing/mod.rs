@@ -25,7 +25,7 @@ use crate::config::{Limits, OnlineConfig, HEAVE, SURGE, SWAY, YAW};
 use crate::platform::DofState;
 use crate::sample::{col, validate, Counters, InputVerdict, PlatformCommand, RejectReason};
 use crate::sample::{TickInfo, VehicleSample};
-use crate::supervisor::{ControlRequest, Supervisor, SupervisorState};
+use crate::supervisor::{ControlRequest, Supervisor, SupervisorState, TransitionCause};
 use crate::table::Table;
 use crate::CoreError;
 use axis::{build_axis, mpc_law, Axis, AxisTick, Drive, Mode, PARK_OMEGA_TIMES};
@@ -178,8 +178,10 @@ impl Cueing {
         let state = self.supervisor.state();
         let park = self.park_omega_rad_s;
         let mode = match state {
+            // hold, then act: the held reference fades out before a stale-input park
             SupervisorState::Engaging | SupervisorState::Running => Mode::Cue {
-                ramp: self.supervisor.ramp(self.tick),
+                ramp: self.supervisor.ramp(self.tick)
+                    * self.supervisor.hold_weight(self.tick, self.last_input_tick),
             },
             SupervisorState::Parking => Mode::Park { omega_rad_s: park },
             SupervisorState::Idle => Mode::Hold,
@@ -262,6 +264,11 @@ impl Cueing {
     /// Current supervisor state.
     pub fn state(&self) -> SupervisorState {
         self.supervisor.state()
+    }
+
+    /// Why the supervisor entered its current state.
+    pub fn transition_cause(&self) -> TransitionCause {
+        self.supervisor.cause()
     }
 
     /// Counts since start.

@@ -229,6 +229,7 @@ impl Engine {
                     tick,
                     from: before,
                     to: after,
+                    cause: cueing.transition_cause(),
                 });
             }
             self.shared

@@ -38,7 +38,7 @@
 
 use crate::sample::InputVerdict;
 use crate::sample::{PlatformCommand, TickInfo, VehicleSample};
-use crate::supervisor::{ControlRequest, SupervisorState};
+use crate::supervisor::{ControlRequest, SupervisorState, TransitionCause};
 
 mod api;
 pub mod input_wait;
@@ -157,11 +157,12 @@ pub enum EngineEvent {
         request: ControlRequest,
         accepted: bool,
     },
-    /// The supervisor state changed during tick `tick`.
+    /// The supervisor state changed during tick `tick`, for `cause`.
     State {
         tick: u64,
         from: SupervisorState,
         to: SupervisorState,
+        cause: TransitionCause,
     },
 }
 

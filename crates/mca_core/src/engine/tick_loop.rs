@@ -15,7 +15,7 @@ use super::{EngineEvent, TickRecord, TickTiming, MISSED_TICK_NS, RESYNC_TICKS};
 use crate::cueing::Cueing;
 use crate::sample::{InputVerdict, PlatformCommand};
 use crate::step::{step, StepEvents};
-use crate::supervisor::{ControlRequest, SupervisorState};
+use crate::supervisor::{ControlRequest, SupervisorState, TransitionCause};
 
 /// What moves the tick starts off the plain grid: the phase lock and the input wait.
 pub(super) struct Pacing {
@@ -163,11 +163,12 @@ impl StepEvents<Incoming> for Report<'_> {
         });
     }
 
-    fn state(&mut self, from: SupervisorState, to: SupervisorState) {
+    fn state(&mut self, from: SupervisorState, to: SupervisorState, cause: TransitionCause) {
         self.shared.push_event(EngineEvent::State {
             tick: self.tick,
             from,
             to,
+            cause,
         });
     }
 }
