@@ -10,7 +10,8 @@ with the same probe).
 
 - ``quiet``: nothing else started by this tool;
 - ``busy``: one busy process beside it (``python -c 'while 1: pass'``, ended after the run);
-- ``100hz``: the sender at 100 Hz (quiet).
+- ``100hz``: the sender at 100 Hz (quiet);
+- ``pause40`` (not in the default list): the sender stops for 40 ms once, mid-drive.
 
 Prints one line per run (latency p50/p99/p99.9/max, the slowest 1 %'s split, unrequested
 parks, late ticks, the sender's longest gap, server CPU running/idle, the load average) and
@@ -98,7 +99,8 @@ def main() -> int:
                     busy = subprocess.Popen([sys.executable, "-c", "while 1: pass"])
                 try:
                     rate_hz = 100.0 if cond == "100hz" else 1000.0
-                    s = _probe(ep, log, args.drive, rate_hz, cfg_path, server.pid)
+                    extra = ["--pause-ms", "40"] if cond == "pause40" else []
+                    s = _probe(ep, log, args.drive, rate_hz, cfg_path, server.pid, extra)
                 finally:
                     if busy is not None:
                         busy.kill()
@@ -117,10 +119,10 @@ def main() -> int:
 
 
 def _probe(
-    ep: str, log: Path, drive: str, rate_hz: float, cfg_path: Path, pid: int
+    ep: str, log: Path, drive: str, rate_hz: float, cfg_path: Path, pid: int, extra: list[str]
 ) -> dict[str, Any]:
     args = ["probe", drive, "--connect", ep, "--log", str(log), "--rate-hz", f"{rate_hz:g}"]
-    args += ["--config", str(cfg_path), "--pid", str(pid), "--json"]
+    args += ["--config", str(cfg_path), "--pid", str(pid), "--json", *extra]
     cmd = [sys.executable, "-m", "mca_server", *args]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     if not out.stdout.strip():
