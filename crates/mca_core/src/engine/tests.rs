@@ -182,7 +182,11 @@ fn full_queues_are_counted_not_waited_for() {
         assert_eq!(engine.push_input(sample(seq)), seq <= 8);
     }
     engine.start().expect("start");
-    std::thread::sleep(Duration::from_millis(50));
+    // Until the record queue has overflowed; a loaded machine may take longer than 20 ms.
+    let t0 = std::time::Instant::now();
+    while engine.status().ticks <= 20 && t0.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     engine.stop().expect("stop");
     let s = engine.status();
     assert_eq!(s.inputs_dropped, 12);
