@@ -20,11 +20,13 @@
 //! | `step.rs` | one tick in order: requests → inputs → tick (engine, drive, replay) |
 //! | `drive.rs` | offline cueing of a whole recorded drive |
 //! | `engine/` | the real-time tick thread and its lock-free hand-over |
+//! | `kinematics/` | hexapod inverse kinematics and the workspace proof (docs/hexapod.md) |
 //! | `offline/` | build time only: the point-location tree and the candidate order |
 //! | `error.rs` | [`CoreError`], one variant per failure |
 //!
 //! Dependencies run one way: `index` ← `table` ← `locate` ← `cueing` ← `step` ←
-//! {`drive`, `engine`}; `offline` uses `locate`'s dot product; nothing online uses `offline`.
+//! {`drive`, `engine`}; `offline` uses `locate`'s dot product; nothing online uses `offline`;
+//! `kinematics` stands alone (it uses only `error`).
 
 pub mod braking;
 pub mod config;
@@ -33,6 +35,7 @@ pub mod drive;
 pub mod engine;
 pub mod error;
 pub mod index;
+pub mod kinematics;
 pub mod locate;
 pub mod offline;
 pub mod platform;
