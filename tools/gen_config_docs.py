@@ -42,6 +42,13 @@ deg/s and `braking_decel` in deg/s².
 NOTES = {
     "platform.<surge|sway|heave>": "Limits of the linear platform axes (required).",
     "platform.<roll|pitch|yaw>": "Limits of the rotational platform axes (required).",
+    "platform.hexapod": "Optional: a hexapod (Stewart platform) drives the platform. Pose "
+    "convention, the proof and `mca workspace` in `docs/hexapod.md`. The `[platform.<axis>]` "
+    "box must keep every actuator within `[length_min_m, length_max_m]` and `velocity_m_s` "
+    "(`mca build` refuses it otherwise, naming the actuator and a pose); `mca workspace` "
+    "derives the largest such box.",
+    "platform.rails": "Optional, with `[platform.hexapod]`: XY rails carry the hexapod. A rail "
+    "axis moves the base frame; the hexapod sees 0 for it and holds the rest.",
     "mpc": "The MPC problem shared by every explicit-MPC axis (seed eq. 16).",
     "braking": "The online braking law of the saturation logic (seed table 2 / eq. 14).",
     "cueing.<axis>": "How each cueing axis (`surge`, `sway`, `heave`, `yaw`) is cued.",
@@ -68,6 +75,8 @@ AXIS_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
 
 
 def _num(v: Any) -> str:
+    if isinstance(v, bool):
+        return str(v).lower()
     if isinstance(v, str):
         return f'`"{v}"`'
     if isinstance(v, float) and v.is_integer() and abs(v) < 1e6:

@@ -23,7 +23,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "version"),
     ("config_keys", "_core"),
     ("config", "native"),
-    ("table", "wire"),
+    ("table", "wire", "kinematics"),
     ("offline", "drives"),
     ("online",),
     ("log", "fidelity"),

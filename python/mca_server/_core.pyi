@@ -313,3 +313,49 @@ class Engine:
     @property
     def running(self) -> bool:
         """True while the tick thread runs."""
+
+_Witness = tuple[int, tuple[float, ...], tuple[float, ...], float]
+_Six = tuple[float, float, float, float, float, float]
+
+@final
+class Hexapod:
+    """A hexapod geometry and its actuator limits (docs/hexapod.md): inverse kinematics and
+    the proof that a per-DOF box keeps every actuator within its stroke and speed.
+
+    Poses and rates are ``[x, y, z, roll, pitch, yaw]`` in m and rad (z from neutral). With
+    ``rails_x`` / ``rails_y`` the rails carry x / y and the hexapod sees 0 for them.
+    ConfigError if a joint is not finite or an actuator has zero length at neutral.
+    """
+
+    def __new__(
+        cls,
+        base_joints: Sequence[Sequence[float]],
+        platform_joints: Sequence[Sequence[float]],
+        neutral_height_m: float,
+        length_min_m: float,
+        length_max_m: float,
+        velocity_m_s: float,
+        rails_x: bool = False,
+        rails_y: bool = False,
+    ) -> Self: ...
+    def actuators(
+        self, poses: NDArray[np.float64], rates: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Lengths (m) and length rates (m/s), (n, 6) each, of C-contiguous (n, 6) poses and
+        pose rates."""
+    def prove(
+        self, pose_half: Sequence[float], rate_half: Sequence[float]
+    ) -> tuple[str, _Witness | None]:
+        """Prove the box ``|q_j| <= pose_half_j``, ``|q̇_j| <= rate_half_j``: ("proven",
+        None), or ("violated" | "unproven", (actuator 0-based, pose, rate, length m or speed
+        m/s there)). GIL released."""
+    def largest_box(
+        self, pose_half: Sequence[float], rate_half: Sequence[float]
+    ) -> tuple[_Six, _Six]:
+        """The largest proven box with these proportions (poses scaled by one factor, rates by
+        another; rails axes kept): (pose_half, rate_half). ConfigError if the neutral pose
+        leaves a stroke. GIL released."""
+    def speed_bound(
+        self, pose_half: Sequence[float], rate_half: Sequence[float]
+    ) -> tuple[float, float]:
+        """(sound upper bound, largest found) of the actuator speed over the box, m/s."""

@@ -18,6 +18,7 @@ from mca_server.errors import McaError
 #: module of the command being run is imported, so ``mca`` starts fast.
 COMMANDS: dict[str, str] = {
     "build": "build and verify the explicit-MPC region table of a config",
+    "workspace": "per-DOF limits proven to keep every hexapod actuator in its stroke",
     "cue": "cue a vehicle drive CSV into 1 kHz platform commands (offline)",
     "serve": "run the real-time cueing server (Zenoh in/out, MCAP log)",
     "sim": "publish a built-in manoeuvre or a CSV drive as vehicle motion over Zenoh",

@@ -137,6 +137,20 @@ class Service:
 
 
 @dataclass(frozen=True)
+class Hexapod:
+    """A hexapod platform (docs/hexapod.md): joints (m), neutral height, strokes, rails."""
+
+    base_joints: tuple[tuple[float, float, float], ...]
+    platform_joints: tuple[tuple[float, float, float], ...]
+    neutral_height_m: float
+    length_min_m: float
+    length_max_m: float
+    velocity_m_s: float
+    rails_x: bool
+    rails_y: bool
+
+
+@dataclass(frozen=True)
 class Config:
     """A fully resolved configuration. ``hash`` identifies it (SHA-256 hex)."""
 
@@ -149,12 +163,15 @@ class Config:
     supervisor: Supervisor
     engine: Engine
     service: Service
+    hexapod: Hexapod | None = None
     source: str = field(default="<defaults>", compare=False)
     base_dir: str = field(default=".", compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain JSON-compatible data (SI, radians)."""
         data: dict[str, Any] = _asdict(self)
+        if data["hexapod"] is None:  # per-DOF platforms keep their hash
+            del data["hexapod"]
         return data
 
     @property
@@ -235,7 +252,8 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
     _check_keys(data, top, "<top>")
 
     platform = _section(data, "platform", "platform")
-    _check_keys(platform, set(TRANSLATION_AXES + ROTATION_AXES), "platform")
+    _check_keys(platform, {*TRANSLATION_AXES, *ROTATION_AXES, "hexapod", "rails"}, "platform")
+    hexapod = _hexapod(platform)
     translation = {}
     for axis in TRANSLATION_AXES:
         sec = _section(platform, axis, f"platform.{axis}")
@@ -313,8 +331,56 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
         supervisor,
         engine,
         service,
+        hexapod,
         source=source,
         base_dir=base_dir,
+    )
+
+
+def _joints(sec: Mapping[str, Any], name: str) -> tuple[tuple[float, float, float], ...]:
+    full, key = f"platform.hexapod.{name}", keys.HEXAPOD[name]
+    raw = sec.get(name)
+    if not isinstance(raw, list) or len(raw) != 6:
+        raise ConfigError(f"'{full}' must be 6 points [x, y, z] (m), got {raw!r}")
+    for i, p in enumerate(raw):
+        ok = isinstance(p, list) and len(p) == 3
+        ok = ok and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p)
+        if not ok or not all(math.isfinite(c) and key.lo <= c <= key.hi for c in p):
+            raise ConfigError(
+                f"'{full}[{i}]' = {p!r} must be a point [x, y, z] of numbers in "
+                f"[{key.lo}, {key.hi}] m"
+            )
+    return tuple((float(p[0]), float(p[1]), float(p[2])) for p in raw)
+
+
+def _hexapod(platform: Mapping[str, Any]) -> Hexapod | None:
+    sec = _section(platform, "hexapod", "platform.hexapod")
+    rails = _section(platform, "rails", "platform.rails")
+    _check_keys(rails, set(keys.RAILS), "platform.rails")
+    on = {}
+    for name in keys.RAILS:
+        raw = rails.get(name, False)
+        if not isinstance(raw, bool):
+            raise ConfigError(f"'platform.rails.{name}' = {raw!r} must be true or false")
+        on[name] = raw
+    if not sec:
+        if any(on.values()):
+            raise ConfigError("'platform.rails' carries a hexapod: it needs [platform.hexapod]")
+        return None
+    _check_keys(sec, set(keys.HEXAPOD), "platform.hexapod")
+    scalars = ("neutral_height_m", "length_min_m", "length_max_m", "velocity_m_s")
+    v = {k: _value(sec, k, keys.HEXAPOD[k], "platform.hexapod") for k in scalars}
+    if v["length_min_m"] >= v["length_max_m"]:
+        raise ConfigError(
+            f"'platform.hexapod.length_min_m' = {v['length_min_m']} must be < "
+            f"'platform.hexapod.length_max_m' = {v['length_max_m']}"
+        )
+    return Hexapod(
+        _joints(sec, "base_joints"),
+        _joints(sec, "platform_joints"),
+        **v,
+        rails_x=on["x"],
+        rails_y=on["y"],
     )
 
 

@@ -85,6 +85,20 @@ WASHOUT = {
     "tilt_zeta": Key(1.0, 0.1, 10.0, "", "xi of the tilt low-pass"),
     "rate_omega_rad_s": Key(0.2, 0.0, 100.0, "rad/s", "omega_b of the yaw-rate high-pass"),
 }
+HEXAPOD = {
+    "base_joints": Key(None, -50.0, 50.0, "m", "6 base joints [x, y, z], base frame"),
+    "platform_joints": Key(
+        None, -50.0, 50.0, "m", "6 platform joints [x, y, z], platform frame, i joins base i"
+    ),
+    "neutral_height_m": Key(None, 0.01, 50.0, "m", "platform origin above base origin at neutral"),
+    "length_min_m": Key(None, 0.01, 100.0, "m", "shortest actuator length (joint to joint)"),
+    "length_max_m": Key(None, 0.01, 100.0, "m", "longest actuator length (joint to joint)"),
+    "velocity_m_s": Key(None, 1e-3, 100.0, "m/s", "largest |actuator length rate|"),
+}
+RAILS = {
+    "x": Key(False, doc="a rail carries x (the hexapod holds the rest)", choices=("true", "false")),
+    "y": Key(False, doc="a rail carries y (the hexapod holds the rest)", choices=("true", "false")),
+}
 SUPERVISOR = {
     # hold, then act (docs/service.md §2): the default outlasts the host stalls of a shared
     # machine (docs/service.md §6) and sits in ros2_control's 0.1-0.5 s input timeouts
@@ -155,6 +169,8 @@ def schema() -> dict[str, dict[str, Key]]:
     return {
         "platform.<surge|sway|heave>": TRANSLATION_LIMITS,
         "platform.<roll|pitch|yaw>": ROTATION_LIMITS,
+        "platform.hexapod": HEXAPOD,
+        "platform.rails": RAILS,
         "mpc": MPC,
         "braking": {"law": Key("table2", doc="table2 | eq14", choices=BRAKING_LAWS)},
         "cueing.<axis>": {**CUEING_COMMON, **CUEING_TILT},

@@ -8,6 +8,7 @@ mod bounds;
 mod cueing;
 mod engine;
 mod errors;
+mod kinematics;
 mod names;
 mod replay;
 mod rows;
@@ -39,5 +40,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<table::PyTable>()?;
     m.add_class::<cueing::PyCueing>()?;
     m.add_class::<engine::PyEngine>()?;
+    m.add_class::<kinematics::PyHexapod>()?;
     Ok(())
 }

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from mca_server import config
+from mca_server.kinematics import hexapod
 from mca_server.offline.table_builder import build_to_file, table_axes
 from mca_server.table.axis import AxisTable
 from mca_server.table.check import tree_stats
@@ -52,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = config.resolve(args.config)
     name = Path(args.config).stem if args.config else "default"
     output = Path(args.output) if args.output else Path(f"{name}.mcat")
+    hexapod.check(cfg)  # a hexapod's box must keep every actuator in its stroke
     axes = table_axes(cfg)
 
     def say(text: str) -> None:

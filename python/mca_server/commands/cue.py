@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
+
+from mca_server import config
+from mca_server.kinematics import hexapod
 from mca_server.online.cue import (
     ALGORITHMS,
     COMMAND_COLUMNS,
@@ -24,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--output",
         required=True,
         metavar="OUTPUT.csv",
-        help=f"commands at 1 kHz: {','.join(COMMAND_COLUMNS)}",
+        help=f"commands at 1 kHz: {','.join(COMMAND_COLUMNS)} (with a hexapod also "
+        "l1..l6 in m, l1_rate..l6_rate in m/s)",
     )
     parser.add_argument(
         "--config", metavar="C.toml", help="config TOML (default: the packaged default config)"
@@ -46,9 +51,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     vehicle = read_vehicle_csv(args.input)
     t0 = time.perf_counter()
-    commands = cue(args.config, vehicle, algorithm=args.algorithm, table=args.table)
+    cfg = config.resolve(args.config)
+    commands = cue(cfg, vehicle, algorithm=args.algorithm, table=args.table)
     elapsed_s = time.perf_counter() - t0
-    write_command_csv(args.output, commands)
+    if cfg.hexapod is None:
+        write_command_csv(args.output, commands)
+    else:  # a hexapod: its actuator lengths and rates beside the pose
+        lengths, rates = hexapod.actuators(cfg, commands)
+        rows = np.column_stack([commands, lengths, rates])
+        write_command_csv(args.output, rows, COMMAND_COLUMNS + hexapod.ACTUATOR_COLUMNS)
     if not args.quiet:
         print(
             f"{args.input}: {vehicle.shape[0]} samples -> {commands.shape[0]} commands at "

@@ -170,15 +170,16 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def write_command_csv(path: str | Path, rows: ArrayLike) -> None:
-    """Write commands (m, 19) with the contract header; floats round-trip exactly (%.17g)."""
+def write_command_csv(
+    path: str | Path, rows: ArrayLike, columns: Sequence[str] = COMMAND_COLUMNS
+) -> None:
+    """Write commands (m, 19) with the contract header (or ``columns``, e.g. with a hexapod's
+    actuator columns after them); floats round-trip exactly (%.17g)."""
     data = np.asarray(rows, dtype=np.float64)
-    if data.ndim != 2 or data.shape[1] != len(COMMAND_COLUMNS):
-        raise InputError(f"commands must have shape (m, {len(COMMAND_COLUMNS)}), got {data.shape}")
+    if data.ndim != 2 or data.shape[1] != len(columns):
+        raise InputError(f"commands must have shape (m, {len(columns)}), got {data.shape}")
     path = Path(path)
     try:
-        np.savetxt(
-            path, data, delimiter=",", fmt="%.17g", header=",".join(COMMAND_COLUMNS), comments=""
-        )
+        np.savetxt(path, data, delimiter=",", fmt="%.17g", header=",".join(columns), comments="")
     except OSError as exc:
         raise InputError(f"{path}: cannot write: {exc.strerror or exc}") from None

@@ -1,0 +1,1 @@
+"""Platform kinematics: hexapod inverse kinematics and workspace limits (docs/hexapod.md)."""
