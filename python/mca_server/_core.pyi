@@ -23,6 +23,7 @@ __all__ = [
     "Cueing",
     "DofBounds",
     "Engine",
+    "Hexapod",
     "Table",
     "__version__",
     "axis_bounds",
