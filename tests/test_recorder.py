@@ -55,7 +55,8 @@ def test_every_channel_decodes(tmp_path: Path) -> None:
                 assert decoded["seq"] == message.sequence + 1
             if channel.topic == "/tick":
                 assert decoded["region"] == [0, 1, 2, 3]
-        assert seen == {t: (200 if t in CDR_TOPICS else 1) for t in {**CDR_TOPICS, **JSON_TOPICS}}
+        filled = {**CDR_TOPICS, **JSON_TOPICS}.keys() - {"/platform/actuators"}  # hexapods only
+        assert seen == {t: (200 if t in CDR_TOPICS else 1) for t in filled}
         summary = reader.get_summary()
         assert summary is not None and len(summary.chunk_indexes) >= 1
         assert sum(summary.statistics.channel_message_counts.values()) == 603

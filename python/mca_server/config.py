@@ -193,6 +193,8 @@ def _asdict(obj: Any) -> Any:
         }
     if isinstance(obj, Mapping):
         return {k: _asdict(v) for k, v in obj.items()}
+    if isinstance(obj, tuple):  # the hexapod's joints: JSON arrays, as a table stores them
+        return [_asdict(v) for v in obj]
     return obj
 
 

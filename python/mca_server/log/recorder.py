@@ -18,6 +18,7 @@ Channels (topic → schema):
 | ``/vehicle/motion``   | cdr      | ``mca_msgs/msg/ReceivedMotion`` | received sample          |
 | ``/platform/command`` | cdr      | ``mca_msgs/msg/PlatformCommand``| published command        |
 | ``/tick``             | cdr      | ``mca_msgs/msg/TickTiming``     | tick                     |
+| ``/platform/actuators``| cdr | ``mca_msgs/msg/ActuatorCommand``| actuator set-point (hexapod) |
 | ``/input/rejected``   | json     | ``mca.RejectedSample``          | rejected/malformed input |
 | ``/events``           | json     | ``mca.Event``                   | state change, request... |
 | ``/status``           | json     | ``mca.Status``                  | status publication       |
@@ -54,6 +55,7 @@ CDR_TOPICS = {
     "/vehicle/motion": "mca_msgs/msg/ReceivedMotion",
     "/platform/command": "mca_msgs/msg/PlatformCommand",
     "/tick": "mca_msgs/msg/TickTiming",
+    "/platform/actuators": "mca_msgs/msg/ActuatorCommand",
 }
 
 _EVENT_SCHEMA = {

@@ -34,9 +34,11 @@ import zenoh
 
 from mca_server.config import Config
 from mca_server.errors import McaError, ProtocolError
+from mca_server.kinematics.guard import ActuatorGuard
 from mca_server.log.recorder import Recorder
 from mca_server.log.tick_rows import TICK_INDEX, encode_tick
 from mca_server.native import core_hash, native_core
+from mca_server.service.actuator_out import ActuatorOut
 from mca_server.service.process_memory import lock_memory, realtime_threads, tune_malloc
 from mca_server.service.table_choice import check_table_matches
 from mca_server.service.zenoh_config import server_config
@@ -75,6 +77,8 @@ class Server:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._cmd_seq = 0
+        self._guard = ActuatorGuard.of(cfg)  # a hexapod: IK + limit check of every command
+        self._act: ActuatorOut | None = None
         self._rejected_malformed = 0
         self._dropped_full = 0
         # (seq, stamp_ns, values) of every sample pushed, in push order: the core reports
@@ -164,6 +168,11 @@ class Server:
         self._pub_cmd = s.declare_publisher(
             self.keys.platform_command, encoding="application/cdr", **HOT_QOS
         )
+        if self._guard is not None:
+            pub = s.declare_publisher(
+                self.keys.platform_actuators, encoding="application/cdr", **HOT_QOS
+            )
+            self._act = ActuatorOut(self._guard, pub)
         self._pub_status = s.declare_publisher(
             self.keys.status, encoding=zenoh.Encoding.APPLICATION_JSON
         )
@@ -289,23 +298,39 @@ class Server:
         payloads: list[bytes] = []
         pub_ns: list[int] = []
         t_state, t_tick, t_seq = col["state"], col["tick"], col["input_seq"]
-        for row, tick in zip(commands.tolist(), ticks.tolist(), strict=True):
+        act, act_payloads = self._act, []
+        if act is not None:
+            commands, held = act.prepare(commands)
+            if held:
+                self._actuator_fault(held)
+        for k, (row, tick) in enumerate(zip(commands.tolist(), ticks.tolist(), strict=True)):
             self._cmd_seq += 1
+            stamp_ns = time.time_ns()
             data = enc(
-                int(tick[t_state]), self._cmd_seq, int(tick[t_tick]), time.time_ns(),
+                int(tick[t_state]), self._cmd_seq, int(tick[t_tick]), stamp_ns,
                 int(tick[t_seq]), row,
             )  # fmt: skip
             put(data)
+            if act is not None:
+                act_payloads.append(act.put(k, self._cmd_seq, int(tick[t_tick]), stamp_ns))
             pub_ns.append(time.monotonic_ns())
             payloads.append(data)
         # logging happens after every command of this batch is out
         rec.put_many("/platform/command", pub_ns, payloads)
+        if act_payloads:
+            rec.put_many("/platform/actuators", pub_ns, act_payloads)
         rows = ticks.tolist()
         rec.put_many(
             "/tick",
             [int(t[col["start_ns"]]) for t in rows],
             [encode_tick(t, p) for t, p in zip(rows, pub_ns, strict=True)],
         )
+
+    def _actuator_fault(self, held: list[str]) -> None:
+        """Commands were held safe: log why, and latch fault (an e-stop request)."""
+        self._event("fault", what="actuator_limit", held=len(held), first=held[:3])
+        with contextlib.suppress(McaError):
+            self.engine.request("estop")
 
     def _log_events(self, events: list[dict[str, Any]]) -> None:
         rec = self.recorder
@@ -353,6 +378,8 @@ class Server:
         st["rejected_malformed"] = self._rejected_malformed
         st["dropped_queue_full"] = self._dropped_full
         st["commands_published"] = self._cmd_seq
+        if self._guard is not None:
+            st["actuator_commands_held"] = self._guard.held
         st["rig"] = self.cfg.service.rig
         st["io_realtime"] = self.realtime
         st["memory"] = self.memory

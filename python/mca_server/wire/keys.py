@@ -4,6 +4,7 @@
 |-----------------------------------|--------------|-------------------------------------------|
 | ``<prefix>/<rig>/vehicle/motion``   | pub (in)     | CDR ``mca_msgs/msg/VehicleMotion``          |
 | ``<prefix>/<rig>/platform/command`` | pub (out)    | CDR ``mca_msgs/msg/PlatformCommand``        |
+| ``<prefix>/<rig>/platform/actuators`` | pub (out) | CDR ``ActuatorCommand`` (hexapod) |
 | ``<prefix>/<rig>/status``           | pub (out)    | JSON object (state, counters, timing)     |
 | ``<prefix>/<rig>/control``          | queryable    | request ``engage|park|estop|reset`` → JSON |
 | ``<prefix>/<rig>/config``           | queryable    | JSON: resolved config, table hash |
@@ -45,6 +46,10 @@ class RigKeys:
     @property
     def platform_command(self) -> str:
         return f"{self.base}/platform/command"
+
+    @property
+    def platform_actuators(self) -> str:
+        return f"{self.base}/platform/actuators"
 
     @property
     def status(self) -> str:

@@ -20,6 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mca_server.errors import ProtocolError
+from mca_server.wire.actuators import (
+    ACTUATOR_COMMAND_DTYPE,
+    ACTUATOR_COMMAND_MSG,
+    ACTUATOR_COMMAND_SIZE,
+)
 
 #: CDR_LE encapsulation header (representation id 0x0001, options 0).
 CDR_HEADER = b"\x00\x01\x00\x00"
@@ -335,4 +340,9 @@ SCHEMAS: dict[str, tuple[str, int, np.dtype]] = {
         RECEIVED_MOTION_DTYPE,
     ),
     "mca_msgs/msg/TickTiming": (TICK_TIMING_MSG, TICK_TIMING_SIZE, TICK_TIMING_DTYPE),
+    "mca_msgs/msg/ActuatorCommand": (
+        ACTUATOR_COMMAND_MSG,
+        ACTUATOR_COMMAND_SIZE,
+        ACTUATOR_COMMAND_DTYPE,
+    ),
 }
