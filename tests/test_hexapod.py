@@ -172,3 +172,23 @@ def test_with_limits_replaces_and_adds_keys() -> None:
     out = with_limits(text, {"surge": limits["surge"], "roll": limits["roll"]})
     assert "position = 0.5  # m" in out and "velocity = 0.7" in out
     assert "angle = 2.0" in out and "rate = 4.0" in out
+
+
+def test_the_report_summary_measures_the_stroke_used() -> None:
+    from mca_server.fidelity import actuators_plot
+
+    cfg = example("hexapod.toml")
+    h = cfg.hexapod
+    assert h is not None
+    commands = np.zeros((3, 19))
+    at_rest = actuators_plot.summary(cfg, commands)
+    assert at_rest["stroke_used"] == 0.0 and at_rest["speed_used"] == 0.0
+    neutral = at_rest["length_max_m"]
+    commands[1, 3] = 0.5 * (h.length_max_m - neutral)  # heave half way up the stroke
+    commands[2, 9] = 0.3  # vz
+    s = actuators_plot.summary(cfg, commands)
+    # a heave moves each actuator by about dz * (its z direction cosine, h / l at neutral)
+    cos_z = h.neutral_height_m / neutral
+    assert s["stroke_used"] == pytest.approx(0.5 * cos_z, rel=0.05) and s["length_max_m"] > neutral
+    assert s["rate_max_m_s"] == pytest.approx(0.3 * cos_z, rel=1e-5)  # joints rounded to 1 um
+    assert s["speed_used"] == pytest.approx(s["rate_max_m_s"] / h.velocity_m_s)

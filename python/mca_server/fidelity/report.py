@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from mca_server.config import Config
 from mca_server.drives import scenarios
-from mca_server.fidelity import evaluate, metrics, omct
+from mca_server.fidelity import actuators_plot, evaluate, metrics, omct
 
 FloatArray = NDArray[np.float64]
 G_M_S2 = 9.80665
@@ -161,6 +161,11 @@ def drive_job(cfg: Config, label: str, drive: FloatArray, algorithms: Sequence[s
         "signals": _signals_png(label, veh, sims),
         "workspace": _workspace_png(label, cfg, sims),
     }
+    if cfg.hexapod is not None:
+        stride = _stride(len(t))
+        pngs["actuators"] = _png(actuators_plot.png(label, cfg, sims, _plt(), stride))
+        for row, sim in zip(rows, sims.values(), strict=True):
+            row.update(actuators_plot.summary(cfg, sim))
     return DriveResult(label, rows, pngs, time.perf_counter() - t0)
 
 
@@ -418,9 +423,10 @@ def _html(cfg: Config, rep: Report, pngs: dict[str, bytes]) -> str:
         slug = _slug(d.label)
         parts.append(f"<h2>Drive: {html.escape(d.label)}</h2>")
         parts.append(_drive_table(d))
-        for name in ("signals", "workspace"):
+        for name in ("signals", "workspace", "actuators"):
             key = f"{slug}-{name}.png"
-            parts.append(_img(key, pngs[key]))
+            if key in pngs:
+                parts.append(_img(key, pngs[key]))
     if "omct-bode.png" in pngs:
         parts.append("<h2>Objective Motion Cueing Test</h2>")
         parts.append(
@@ -468,5 +474,12 @@ def _drive_table(d: DriveResult) -> str:
             key = k if group == "summary" else f"{group}.{k}"
             cells = "".join(f"<td>{_fmt(r.get(key, ''))}</td>" for r in d.rows)
             out.append(f"<tr><td class='l'>{html.escape(key)}</td>{cells}</tr>")
+    for key in _HEXAPOD_METRICS if "stroke_used" in d.rows[0] else ():
+        cells = "".join(f"<td>{_fmt(r.get(key, ''))}</td>" for r in d.rows)
+        out.append(f"<tr><td class='l'>actuators.{key}</td>{cells}</tr>")
     out.append("</table>")
     return "\n".join(out)
+
+
+#: A hexapod's actuator figures in the drive table (``actuators_plot.summary``).
+_HEXAPOD_METRICS = ("length_min_m", "length_max_m", "rate_max_m_s", "stroke_used", "speed_used")

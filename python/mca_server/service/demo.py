@@ -32,6 +32,7 @@ from mca_server.errors import McaError
 from mca_server.fidelity import metrics
 from mca_server.log.replay import decode, replay
 from mca_server.service import probe_report
+from mca_server.service.actuator_out import log_summary as actuator_log_summary
 from mca_server.service.probe import ProbeRecord
 from mca_server.wire import protocol
 
@@ -139,6 +140,8 @@ def run_demo(
         "outside": outside,
         "wall_time_s": round(time.monotonic() - t_start, 1),
     }
+    if cfg0.hexapod is not None:
+        summary["actuators"] = actuator_log_summary(log, cfg0)
     _plot(log, feed, drive, cfg0, table, out / "demo.png", summary)
     (out / "demo.json").write_text(json.dumps(summary, indent=1))
     ready.unlink(missing_ok=True)
@@ -250,6 +253,12 @@ def print_summary(s: dict[str, Any]) -> None:
     print("\n".join("  " + line for line in probe_report.text(s["outside"])))
     print(f"  lost samples {s['lost_samples']}, rejected {s['rejected_samples']}; limits kept: "
           f"{kept}; deterministic: {s['deterministic']}")  # fmt: skip
+    if "actuators" in s:
+        a = s["actuators"]
+        print(f"  hexapod: {a['published']} actuator set-points, lengths {a.get('length_min_m')}"
+              f"..{a.get('length_max_m')} m in stroke {a.get('stroke_m')}, |rate| <= "
+              f"{a.get('rate_max_m_s')} m/s (limit {a.get('velocity_m_s')}); violations "
+              f"{a['violations']}")  # fmt: skip
     print(f"  fidelity (RMS specific-force error, offline, same drive): explicit MPC "
           f"{f['offline']['mpc']['rmse_sf']} vs classical washout "
           f"{f['offline']['washout']['rmse_sf']} m/s² (ratio {f['mpc_over_washout_rmse']}); "
