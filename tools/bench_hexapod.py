@@ -4,7 +4,7 @@ Rust core (criterion, ``benches/hexapod.rs``) against a numpy reference, in one 
     python tools/bench_hexapod.py [--skip-criterion]
 
 Prints ns per pose of the criterion bench (its point estimate, from
-``target/criterion/hexapod/ik_lengths_and_rates/new/estimates.json``), of the numpy reference
+``target/criterion/hexapod_ik_lengths_and_rates/new/estimates.json``), of the numpy reference
 one pose per call (what a Python tick would do) and batched over 100 000 poses, and the
 ratios. The reference also checks the core's answers (``_core.Hexapod.actuators``).
 """
@@ -50,7 +50,7 @@ def reference(base: np.ndarray, plat: np.ndarray, h: float, q: np.ndarray, v: np
         1,
     )
     p = np.column_stack([q[:, 0], q[:, 1], h + q[:, 2]])
-    r = np.einsum("nij,aj->naj", rot, plat)
+    r = np.einsum("nij,aj->nai", rot, plat)
     d = p[:, None, :] + r - base[None]
     length = np.linalg.norm(d, axis=-1)
     u = d / length[..., None]
@@ -85,7 +85,7 @@ def criterion_ns(skip: bool) -> float | None:
         subprocess.run(
             ["cargo", "bench", "-p", "mca_core", "--bench", "hexapod"], cwd=ROOT, check=True
         )
-    est = ROOT / "target/criterion/hexapod/ik_lengths_and_rates/new/estimates.json"
+    est = ROOT / "target/criterion/hexapod_ik_lengths_and_rates/new/estimates.json"
     if not est.exists():
         return None
     return float(json.loads(est.read_text())["mean"]["point_estimate"])

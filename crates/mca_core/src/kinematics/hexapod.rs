@@ -164,15 +164,19 @@ impl Hexapod {
         let rot = Rotation::new(pose[3], pose[4], pose[5]);
         let p = self.origin(pose);
         let v = self.origin_rate(rate);
+        // Σ_j q̇_j k_j once per pose: then l̇_i = (d_i·ṗ + (r_i × d_i)·ω) / l_i, the rows of
+        // `jacobian` applied to the rate without forming them.
+        let omega = [
+            rot.k_roll[0] * rate[3] + rot.k_pitch[0] * rate[4],
+            rot.k_roll[1] * rate[3] + rot.k_pitch[1] * rate[4],
+            rot.k_roll[2] * rate[3] + rate[5],
+        ];
         for i in 0..ACTUATORS {
-            let (l, row) = self.row(&rot, p, i);
+            let r = rot.apply(self.platform_m[i]);
+            let d = sub([p[0] + r[0], p[1] + r[1], p[2] + r[2]], self.base_m[i]);
+            let l = dot(d, d).sqrt();
             out.length_m[i] = l;
-            out.rate_m_s[i] = row[0] * v[0]
-                + row[1] * v[1]
-                + row[2] * v[2]
-                + row[3] * rate[3]
-                + row[4] * rate[4]
-                + row[5] * rate[5];
+            out.rate_m_s[i] = (dot(d, v) + dot(cross(r, d), omega)) / l;
         }
     }
 
