@@ -142,7 +142,8 @@ def test_drive_input_loss_parks_within_limits(tmp_path: Path, table: Path, slack
 
     # every channel of the MCAP decodes with the mcap library
     topics = _read_all_decoded(log)
-    assert set(CDR_TOPICS) | {"/events", "/status"} <= set(topics)
+    per_dof = set(CDR_TOPICS) - {"/platform/actuators"}  # a hexapod's only
+    assert per_dof | {"/events", "/status"} <= set(topics)
     assert len(topics["/platform/command"]) >= len(got)
     assert topics["/platform/command"][-1]["seq"] >= got["seq"][-1]
 
