@@ -43,3 +43,4 @@ bench:  ## benchmarks: criterion, build vs PPOPT, cueing throughput
 	cargo bench -p mca_core
 	$(PY) tools/bench_build.py
 	$(PY) tools/bench_core.py
+	$(PY) tools/bench_hexapod.py --skip-criterion
