@@ -50,8 +50,15 @@ fn round_trip_keeps_every_field_and_array() {
     let table = Table::from_bytes(&encode(&[s.clone(), h.clone()])).expect("valid file");
     assert_eq!(table.format_minor, 0);
     assert_eq!(table.producer, writer::PRODUCER);
-    assert_eq!(table.config_hash, writer::CONFIG_HASH);
-    assert_eq!(table.config_hash_hex(), "a5".repeat(32));
+    assert_eq!(
+        table.config_hash,
+        mca_core::table::config_hash(&table.config)
+    );
+    // Python: sha256(json.dumps(config, sort_keys=True, separators=(",", ":")))
+    assert_eq!(
+        table.config_hash_hex(),
+        "75335a14eecba283c50f2be002845d0a0ea1816a3a27aeca6b514575fd8f8148"
+    );
     assert_eq!(table.config, json!({"engine": {"tick_rate_hz": 1000}}));
     assert_eq!(table.axes.len(), 2);
     assert!(table.axis("yaw").is_none());

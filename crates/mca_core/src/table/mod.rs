@@ -24,10 +24,12 @@ use crate::CoreError;
 mod arrays;
 mod axis;
 mod checks;
+mod config_hash;
 mod meta;
 
 pub use arrays::{ArraySpec, TABLE_ARRAYS};
 pub use axis::{AxisTable, ModelDofs, MpQp, Tilt, Tracked};
+pub use config_hash::config_hash;
 
 use meta::{parse_metadata, parse_producer, Metadata};
 
@@ -39,6 +41,8 @@ pub const FORMAT_MAJOR: u16 = 1;
 pub const HEADER_LEN: usize = 72;
 /// Bytes of the trailing CRC-32.
 pub const CRC_LEN: usize = 4;
+/// Largest table file [`Table::load`] reads (bytes), as the Python reader.
+pub const MAX_TABLE_BYTES: u64 = 16 << 30;
 
 /// A loaded, fully validated region table: one [`AxisTable`] per cueing axis.
 #[derive(Clone, Debug, PartialEq)]
@@ -125,12 +129,41 @@ impl Table {
         table.finish(meta, &bytes[payload_at..payload_at + payload_len as usize])
     }
 
-    /// Read and validate a table file.
+    /// Read and validate a table file: a regular file of at most [`MAX_TABLE_BYTES`] (a FIFO
+    /// or a device is refused, never read).
     pub fn load(path: &Path) -> Result<Table, CoreError> {
-        let bytes = std::fs::read(path).map_err(|source| CoreError::Io {
+        use std::io::Read as _;
+        use std::os::unix::fs::OpenOptionsExt as _;
+        let fail = |source| CoreError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        let refuse = |why: String| fail(std::io::Error::new(std::io::ErrorKind::InvalidInput, why));
+        // O_NONBLOCK: opening a FIFO without a writer must not block
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(path)
+            .map_err(fail)?;
+        let info = file.metadata().map_err(fail)?;
+        if !info.is_file() {
+            return Err(refuse("not a regular file".into()));
+        }
+        if info.len() > MAX_TABLE_BYTES {
+            return Err(refuse(format!(
+                "{} bytes, more than the {MAX_TABLE_BYTES} a table may have",
+                info.len()
+            )));
+        }
+        let mut bytes = Vec::with_capacity(info.len() as usize);
+        file.take(MAX_TABLE_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(fail)?;
+        if bytes.len() as u64 > MAX_TABLE_BYTES {
+            return Err(refuse(format!(
+                "grew beyond {MAX_TABLE_BYTES} bytes while read"
+            )));
+        }
         Table::from_bytes(&bytes)
     }
 
@@ -156,6 +189,14 @@ impl Table {
             return Err(CoreError::BadMetadata(format!(
                 "config_hash {:?} differs from the header's {header_hex}",
                 meta.config_hash
+            )));
+        }
+        let embedded = config_hash::config_hash(&meta.config);
+        if embedded != self.config_hash {
+            return Err(CoreError::BadMetadata(format!(
+                "config hash mismatch: the header says {header_hex}, the embedded config \
+                 hashes to {}",
+                hex(&embedded)
             )));
         }
         if meta.axes.is_empty() {

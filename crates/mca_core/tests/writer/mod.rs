@@ -17,7 +17,6 @@ pub use synth::{synthetic, Synth};
 
 pub const MAGIC: &[u8; 8] = b"\x89MCAT\r\n\x1a";
 pub const PRODUCER: &str = "mca-test 0.0.1";
-pub const CONFIG_HASH: [u8; 32] = [0xA5; 32];
 
 /// SplitMix64: a tiny seeded generator (tests must be reproducible).
 #[derive(Clone, Debug)]
@@ -269,11 +268,12 @@ pub fn parts(axes: &[AxisArrays], config: Value) -> Parts {
     while payload.len() % 8 != 0 {
         payload.push(0);
     }
-    let hash_hex: String = CONFIG_HASH.iter().map(|b| format!("{b:02x}")).collect();
+    let config_hash = mca_core::table::config_hash(&config);
+    let hash_hex: String = config_hash.iter().map(|b| format!("{b:02x}")).collect();
     Parts {
         major: 1,
         minor: 0,
-        config_hash: CONFIG_HASH,
+        config_hash,
         producer: PRODUCER.as_bytes().to_vec(),
         meta: json!({
             "producer": PRODUCER,
