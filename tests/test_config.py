@@ -69,8 +69,8 @@ def test_unknown_keys_name_the_key_and_the_allowed_keys() -> None:
     [
         ('horizon = "five"', "'mpc.horizon' = 'five' must be an integer in [1, 60]"),
         ("horizon = 5.0", "'mpc.horizon' = 5.0 must be an integer in [1, 60]"),
-        ("c_v = true", "'mpc.c_v' = True must be a number in [0.0, 10.0]"),
-        ("c_u = [1]", "'mpc.c_u' = [1] must be a number in [0.0, 10.0]"),
+        ("c_v = true", "'mpc.c_v' = True must be a number in [0.01, 10.0]"),
+        ("c_u = [1]", "'mpc.c_u' = [1] must be a number in [0.01, 10.0]"),
     ],
 )
 def test_wrong_type_names_key_value_and_range(body: str, expected: str) -> None:
@@ -80,7 +80,7 @@ def test_wrong_type_names_key_value_and_range(body: str, expected: str) -> None:
 @pytest.mark.parametrize(
     ("body", "expected"),
     [
-        ("c_u = 11.0", "'mpc.c_u' = 11.0 is out of range [0.0, 10.0]"),
+        ("c_u = 11.0", "'mpc.c_u' = 11.0 is out of range [0.01, 10.0]"),
         ("horizon = 0", "'mpc.horizon' = 0 is out of range [1, 60]"),
         ("sample_time_s = 2.0", "'mpc.sample_time_s' = 2.0 is out of range [0.001, 1.0] s"),
         ("gravity_m_s2 = -9.81", "'mpc.gravity_m_s2' = -9.81 is out of range [9.0, 10.5] m/s^2"),
@@ -106,7 +106,8 @@ def test_out_of_range_in_other_sections() -> None:
 @pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
 def test_non_finite_is_rejected(value: str) -> None:
     msg = mpc_error(f"c_u = {value}")
-    assert f"'mpc.c_u' = {value.lstrip('+')} is not finite; allowed: a number in [0.0, 10.0]" in msg
+    allowed = "allowed: a number in [0.01, 10.0]"
+    assert f"'mpc.c_u' = {value.lstrip('+')} is not finite; {allowed}" in msg
 
 
 def test_control_horizon_beyond_horizon() -> None:

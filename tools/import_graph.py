@@ -21,7 +21,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "python" / "mca_server"
 #: Units from the bottom layer up. Units of one layer do not import each other.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "version"),
-    ("config_keys", "_core"),
+    ("config_keys", "_core", "files"),
     ("config", "native"),
     ("table", "wire", "kinematics"),
     ("offline", "drives"),

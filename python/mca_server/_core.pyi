@@ -229,6 +229,9 @@ class Cueing:
     def counters(self) -> dict[str, int]:
         """accepted, rejected_nonfinite, rejected_range, rejected_order, fallback_ticks, ticks."""
     @property
+    def run_counters(self) -> dict[str, int]:
+        """Counters of the last ``run``: the keys of ``counters``."""
+    @property
     def limits(self) -> dict[str, dict[str, float]]:
         """Configured limits per platform axis: surge/sway/heave → position_m, velocity_m_s,
         acceleration_m_s2; roll/pitch/yaw → angle_rad, rate_rad_s, acceleration_rad_s2."""

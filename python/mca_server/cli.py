@@ -1,15 +1,19 @@
 """The ``mca`` command line. Each subcommand lives in ``mca_server.commands.<name>``.
 
 A command module defines ``HELP`` (one line), ``add_arguments(parser)`` and
-``run(args) -> int``. Every ``McaError`` is reported as one clear line and exit code 2;
-anything else is a bug and keeps its traceback.
+``run(args) -> int``. The error contract of every command (README, "Errors"): bad input (an
+``McaError``, or an ``OSError`` naming a file) is one line ``mca <cmd>: error: ...`` and exit
+code 2; any other exception is a bug: one line saying so and exit code 1. A traceback is shown
+only with ``MCA_DEBUG=1`` in the environment.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import traceback
 from collections.abc import Sequence
 
 from mca_server.errors import McaError
@@ -58,13 +62,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser(argv).parse_args(argv)
     try:
         code: int = args._run(args)
-    except McaError as exc:
-        print(f"mca {args.command}: error: {exc}", file=sys.stderr)
-        code = 2
     except KeyboardInterrupt:
         code = 130
+    except Exception as exc:
+        code = report_error(args.command, exc)
     if as_program and args.command in EXIT_AT_ONCE:
         _exit_now(code)
+    return code
+
+
+#: Exit code of bad input (an ``McaError``) and of an internal error (a bug).
+EXIT_BAD_INPUT, EXIT_BUG = 2, 1
+
+
+def report_error(command: str, exc: BaseException) -> int:
+    """Print the one line of the error contract for ``exc`` and return the exit code."""
+    if os.environ.get("MCA_DEBUG") == "1":
+        traceback.print_exception(exc)
+    if isinstance(exc, McaError):
+        line, code = f"mca {command}: error: {exc}", EXIT_BAD_INPUT
+    elif isinstance(exc, OSError) and exc.filename is not None:
+        line, code = f"mca {command}: error: {exc.filename}: {exc.strerror}", EXIT_BAD_INPUT
+    else:
+        line = (
+            f"mca {command}: internal error (a bug in mca, please report it): "
+            f"{type(exc).__name__}: {exc}; run with MCA_DEBUG=1 for the traceback"
+        )
+        code = EXIT_BUG
+    print(" ".join(line.split()), file=sys.stderr)
     return code
 
 

@@ -27,6 +27,7 @@ from mca_server.config_keys import TILT_OF_AXIS as TILT_OF_AXIS
 from mca_server.config_keys import TRANSLATION_AXES as TRANSLATION_AXES
 from mca_server.config_keys import Key as Key
 from mca_server.errors import ConfigError
+from mca_server.files import TEXT_LIMIT_BYTES, decode_text, read_input
 
 
 @dataclass(frozen=True)
@@ -313,15 +314,13 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
     sec = _section(data, "service", "service")
     _check_keys(sec, set(keys.SERVICE), "service")
     service = Service(**{k: _value(sec, k, key, "service") for k, key in keys.SERVICE.items()})
-    if (
-        not service.prefix
-        or not service.rig
-        or any(c in s for s in (service.prefix, service.rig) for c in "*$?# ")
-    ):
-        raise ConfigError(
-            f"'service.prefix' = {service.prefix!r} / 'service.rig' = {service.rig!r} must be "
-            "non-empty key-expression chunks without wildcards or spaces"
-        )
+    for name in ("prefix", "rig"):
+        problem = keys.key_chunk_problem(getattr(service, name))
+        if problem:
+            raise ConfigError(
+                f"'service.{name}' = {getattr(service, name)!r} {problem}; it must be one zenoh "
+                "key chunk: non-empty, without '/', '*', '$', '?', '#' or white space"
+            )
 
     return Config(
         translation,
@@ -437,10 +436,8 @@ def loads(text: str, source: str = "<string>", base_dir: str = ".") -> Config:
 def load(path: str | Path) -> Config:
     """Load and validate a TOML config file."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read config '{p}': {exc.strerror}") from None
+    raw = read_input(p, "config", ConfigError, TEXT_LIMIT_BYTES)
+    text = decode_text(raw, p, "config", ConfigError)
     return loads(text, source=str(p), base_dir=str(p.resolve().parent))
 
 

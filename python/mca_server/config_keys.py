@@ -46,8 +46,8 @@ MPC = {
     "sample_time_s": Key(0.1, 1e-3, 1.0, "s", "MPC model sampling time (eq. 16 dt)"),
     "horizon": Key(5, 1, 60, "", "prediction horizon N", integer=True),
     "control_horizon": Key(2, 1, 60, "", "control horizon Nc (move blocking)", integer=True),
-    "c_v": Key(1.0, 0.0, 10.0, "", "velocity factor of the braking condition, eq. (12)"),
-    "c_u": Key(0.45, 0.0, 10.0, "", "acceleration factor of the braking condition, eq. (12)"),
+    "c_v": Key(1.0, 0.01, 10.0, "", "velocity factor of the braking condition, eq. (12)"),
+    "c_u": Key(0.45, 0.01, 10.0, "", "acceleration factor of the braking condition, eq. (12)"),
     "gravity_m_s2": Key(9.80665, 9.0, 10.5, "m/s^2", "gravity used by tilt coordination"),
 }
 CUEING_COMMON = {
@@ -132,8 +132,12 @@ ENGINE = {
     ),
 }
 SERVICE = {
-    "prefix": Key("mca", doc="key expression prefix"),
-    "rig": Key("rig1", doc="rig name, one key space per rig"),
+    "prefix": Key(
+        "mca",
+        doc="first chunk of every key expression (`<prefix>/<rig>/...`): one zenoh key chunk, "
+        "non-empty, without '/', '*', '$', '?', '#' or white space, not starting with '@'",
+    ),
+    "rig": Key("rig1", doc="rig name, one key space per rig; the same rule as `prefix`"),
     "zenoh_config": Key("", doc="path to a zenoh JSON5 config (relative to this file)"),
     "status_rate_hz": Key(20.0, 1.0, 100.0, "Hz", "status publication rate"),
     "log_dir": Key("logs", doc="directory of MCAP logs (relative to the working dir)"),
@@ -162,6 +166,23 @@ WASHOUT_AXIS_DEFAULTS: dict[str, dict[str, Any]] = {
     "heave": {"gain": 0.5, "hp_omega_rad_s": 4.0, "tilt_gain": 0.0},
     "yaw": {"gain": 0.6, "tilt_gain": 0.0},
 }
+
+
+#: Characters a key chunk (``service.prefix``, ``service.rig``) may not hold: the separator,
+#: zenoh's wildcards and white space.
+KEY_CHUNK_FORBIDDEN = frozenset("/*$?# \t\n\r")
+
+
+def key_chunk_problem(text: str) -> str | None:
+    """Why ``text`` is not a plain zenoh key chunk, or None if it is one."""
+    if not text:
+        return "is empty"
+    bad = sorted(KEY_CHUNK_FORBIDDEN & set(text))
+    if bad:
+        return f"holds {', '.join(repr(c) for c in bad)}"
+    if text.startswith("@"):
+        return "starts with '@' (reserved by zenoh)"
+    return None
 
 
 def schema() -> dict[str, dict[str, Key]]:

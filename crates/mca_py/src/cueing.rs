@@ -6,7 +6,7 @@ use std::sync::Arc;
 use mca_core::config::CUEING_AXES;
 use mca_core::cueing::{Algorithm, Cueing, FirstMove};
 use mca_core::drive::{cue_drive, cue_drive_with};
-use mca_core::sample::{InputVerdict, PlatformCommand, TickInfo};
+use mca_core::sample::{Counters, InputVerdict, PlatformCommand, TickInfo};
 use mca_core::table::Table;
 use numpy::ndarray::Array2;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray2};
@@ -35,6 +35,7 @@ pub struct PyCueing {
     command: PlatformCommand,
     last_info: TickInfo,
     last_verdict: Option<InputVerdict>,
+    run_counters: Counters,
 }
 
 #[pymethods]
@@ -64,6 +65,7 @@ impl PyCueing {
             command: PlatformCommand::default(),
             last_info: TickInfo::default(),
             last_verdict: None,
+            run_counters: Counters::default(),
         })
     }
 
@@ -93,19 +95,20 @@ impl PyCueing {
     /// Cue a whole drive `(n, 7)` `[t, ax, ay, az, p, q, r]` at any rate → `(m, 19)` at the
     /// tick rate. A fresh offline run (independent of `step`); GIL released.
     fn run<'py>(
-        &self,
+        &mut self,
         py: Python<'py>,
         vehicle: PyReadonlyArray2<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let rows_in = vehicle_rows(&vehicle)?;
         let table = &*self.table;
         let (algorithm, dt_s) = (self.algorithm, self.tick_dt_s);
-        let out = py
+        let (out, counters) = py
             .detach(move || {
                 let mut out: Vec<[f64; 19]> = Vec::new(); // cue_drive reserves the exact size
-                cue_drive(table, algorithm, dt_s, &rows_in, &mut out).map(|_| out)
+                cue_drive(table, algorithm, dt_s, &rows_in, &mut out).map(|c| (out, c))
             })
             .map_err(to_py)?;
+        self.run_counters = counters;
         let m = out.len();
         let flat = out.into_flattened();
         let arr = Array2::from_shape_vec((m, 19), flat).map_err(|e| input(e.to_string()))?;
@@ -185,6 +188,12 @@ impl PyCueing {
     #[getter]
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         rows::counters(py, &self.cueing.counters())
+    }
+
+    /// Counters of the last `run` (samples accepted and rejected by reason, ticks).
+    #[getter]
+    fn run_counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        rows::counters(py, &self.run_counters)
     }
 
     #[getter]

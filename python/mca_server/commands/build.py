@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
 from mca_server import config
+from mca_server.errors import BuildError
+from mca_server.files import check_output
 from mca_server.kinematics import hexapod
+from mca_server.offline.build_estimate import long_build_warning
 from mca_server.offline.table_builder import build_to_file, table_axes
 from mca_server.table.axis import AxisTable
 from mca_server.table.check import tree_stats
@@ -53,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = config.resolve(args.config)
     name = Path(args.config).stem if args.config else "default"
     output = Path(args.output) if args.output else Path(f"{name}.mcat")
+    check_output(output, "table", BuildError)  # before the work, not after it
     hexapod.check(cfg)  # a hexapod's box must keep every actuator in its stroke
     axes = table_axes(cfg)
 
@@ -61,6 +66,9 @@ def run(args: argparse.Namespace) -> int:
             print(text, flush=True)
 
     say(f"config {cfg.source} ({cfg.hash[:12]}): table axes {', '.join(axes) or 'none'}")
+    warning = long_build_warning(cfg)
+    if warning:
+        print(f"mca build: {warning}", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     build_to_file(
         cfg,

@@ -3,18 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
 
 from mca_server import config
+from mca_server.errors import InputError
+from mca_server.files import check_output
 from mca_server.kinematics import hexapod
 from mca_server.online.cue import (
     ALGORITHMS,
     COMMAND_COLUMNS,
     TICK_RATE_HZ,
-    cue,
+    cue_counted,
     read_vehicle_csv,
+    rejections,
     write_command_csv,
 )
 
@@ -49,11 +53,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output(args.output, "output", InputError)  # before the work, not after it
     vehicle = read_vehicle_csv(args.input)
     t0 = time.perf_counter()
     cfg = config.resolve(args.config)
-    commands = cue(cfg, vehicle, algorithm=args.algorithm, table=args.table)
+    try:
+        result = cue_counted(cfg, vehicle, algorithm=args.algorithm, table=args.table)
+    except InputError as exc:  # about the drive: name its file
+        raise InputError(f"{args.input}: {exc}") from None
+    commands = result.commands
     elapsed_s = time.perf_counter() - t0
+    if result.rejected:
+        print(
+            f"mca cue: warning: {args.input}: {rejections(result.counters, vehicle.shape[0])}; "
+            "the last accepted sample was held",
+            file=sys.stderr,
+        )
     if cfg.hexapod is None:
         write_command_csv(args.output, commands)
     else:  # a hexapod: its actuator lengths and rates beside the pose

@@ -19,11 +19,14 @@ import numpy as np
 import zstandard
 
 from mca_server.errors import LogError
+from mca_server.files import read_input
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX = 0x04, 0x05, 0x06, 0x07
 _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END, _OP_FOOTER = 0x09, 0x0C, 0x0F, 0x02
 _MSG = struct.Struct("<QHIQ")  # record length, channel id, sequence, log_time
+#: Largest uncompressed chunk read (bytes); the recorder writes chunks of about 1 MiB.
+MAX_CHUNK_BYTES = 256 * 1024 * 1024
 
 
 @dataclass
@@ -141,10 +144,7 @@ def read(path: str | Path, fixed_sizes: dict[str, int] | None = None) -> Log:
     messages are gathered with numpy through the chunk's message index records.
     """
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise LogError(f"cannot read log '{p}': {exc.strerror}") from None
+    raw = read_input(p, "log", LogError)
     if raw[:8] != MAGIC:
         raise LogError(f"'{p}' is not an MCAP file (bad magic)")
     view = memoryview(raw)
@@ -182,6 +182,8 @@ def read(path: str | Path, fixed_sizes: dict[str, int] | None = None) -> Log:
                 comp, o = _string(body, 28)
                 (rlen,) = struct.unpack_from("<Q", body, o)
                 data = bytes(body[o + 8 : o + 8 + rlen])
+                if usize > MAX_CHUNK_BYTES:
+                    raise LogError(f"chunk at byte {off} claims {usize} bytes uncompressed")
                 if comp == "zstd":
                     data = dctx.decompress(data, max_output_size=usize)
                 elif comp:
@@ -218,13 +220,14 @@ def read(path: str | Path, fixed_sizes: dict[str, int] | None = None) -> Log:
                 break
             else:
                 settle()
-        except (LogError, zstandard.ZstdError, struct.error, KeyError) as exc:
+        except (LogError, zstandard.ZstdError, struct.error, KeyError, ValueError) as exc:
+            # ValueError: a damaged string (not UTF-8) or message index (bad length)
             problem = f"corrupt record at byte {off}: {exc}"
             break
         off = end
     try:
         settle()
-    except (LogError, struct.error, KeyError) as exc:
+    except (LogError, struct.error, KeyError, ValueError) as exc:
         problem = problem or f"corrupt last chunk: {exc}"
     return Log(r.topics, metadata, attachments, complete, problem)
 

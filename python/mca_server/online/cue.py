@@ -13,7 +13,9 @@ tick per row, GIL released. CSV rules are in docs/offline-cueing.md.
 from __future__ import annotations
 
 import io
+import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from mca_server import _core
 from mca_server.config import Config, resolve
 from mca_server.errors import InputError, TableError
+from mca_server.files import TEXT_LIMIT_BYTES, decode_text, read_input
 
 F64 = NDArray[np.float64]
 
@@ -33,6 +36,25 @@ COMMAND_COLUMNS: tuple[str, ...] = tuple(_core.COMMAND_COLUMNS)
 TICK_RATE_HZ = 1000.0
 #: Algorithms ``cue`` accepts.
 ALGORITHMS = ("mpc", "washout")
+
+
+#: Most memory the commands of one ``cue`` may take (bytes): 4 GiB, 7.8 h of drive at 1 kHz.
+MAX_OUTPUT_BYTES = 4 << 30
+#: Bytes of one output row (19 float64).
+ROW_BYTES = 8 * 19
+
+
+@dataclass(frozen=True)
+class CueResult:
+    """Commands of a drive and what happened to its samples (the core's counters)."""
+
+    commands: F64
+    counters: dict[str, int]
+
+    @property
+    def rejected(self) -> int:
+        c = self.counters
+        return c["rejected_nonfinite"] + c["rejected_range"] + c["rejected_order"]
 
 
 def cue(
@@ -47,14 +69,60 @@ def cue(
     ``config`` is a TOML path, a loaded ``Config`` or None (the default config). ``table``
     is a ``.mcat`` built from that config (TableError if it was built from another one);
     without it the cached table of the config is used, built on first use.
-    Raises InputError for a malformed drive (shape, non-finite values, t not increasing).
+    Raises InputError for a malformed drive (shape, non-finite values, t not increasing),
+    one whose commands would take more than ``MAX_OUTPUT_BYTES``, or one whose every sample
+    the supervisor rejects (``cue_counted`` says how many were rejected).
     """
+    return cue_counted(config, vehicle, algorithm=algorithm, table=table).commands
+
+
+def cue_counted(
+    config: Config | str | Path | None,
+    vehicle: ArrayLike,
+    *,
+    algorithm: str = "mpc",
+    table: str | Path | None = None,
+) -> CueResult:
+    """``cue`` with the counters of the run (samples accepted, rejected by reason)."""
     if algorithm not in ALGORITHMS:
         raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     rows = check_vehicle(vehicle)
+    check_output_size(rows)
     path = table_for(config, table)
     cueing = _core.Cueing(str(path), algorithm, TICK_RATE_HZ, False)
-    return cueing.run(rows)
+    result = CueResult(cueing.run(rows), cueing.run_counters)
+    if result.counters["accepted"] == 0:
+        raise InputError(f"no usable sample: {rejections(result.counters, rows.shape[0])}")
+    return result
+
+
+def check_output_size(rows: F64) -> None:
+    """InputError, before any allocation, if the commands of ``rows`` would not fit."""
+    span_s = float(rows[-1, 0] - rows[0, 0])
+    ticks = int(span_s * TICK_RATE_HZ) + 1
+    need = ticks * ROW_BYTES
+    if need > MAX_OUTPUT_BYTES:
+        raise InputError(
+            f"the drive spans {span_s:.6g} s: {ticks} commands at {TICK_RATE_HZ:g} Hz would "
+            f"take {need / 2**30:.1f} GiB, more than the {MAX_OUTPUT_BYTES / 2**30:g} GiB "
+            "cue allows; check column 't' (seconds) or cut the drive"
+        )
+
+
+def rejections(counters: dict[str, int], n_samples: int) -> str:
+    """``"k of n samples rejected (a out of range, b non-finite, c out of order)"``."""
+    parts = [
+        f"{counters[key]} {why}"
+        for key, why in (
+            ("rejected_range", "out of range (supervisor.max_specific_force_m_s2 / "
+             "max_angular_rate_rad_s)"),
+            ("rejected_nonfinite", "non-finite"),
+            ("rejected_order", "out of order"),
+        )
+        if counters[key]
+    ]  # fmt: skip
+    rejected = n_samples - counters["accepted"]
+    return f"{rejected} of {n_samples} samples rejected ({', '.join(parts) or 'none'})"
 
 
 def table_for(config: Config | str | Path | None, table: str | Path | None = None) -> Path:
@@ -119,27 +187,29 @@ def read_vehicle_csv(path: str | Path) -> F64:
     are ignored), then one numeric row per sample. InputError names the file, line and column.
     """
     path = Path(path)
-    try:
-        with path.open(encoding="utf-8", newline="") as fh:
-            header_line = fh.readline()
-            header = [h.strip() for h in header_line.strip().split(",")]
-            if not header_line.strip():
-                raise InputError(
-                    f"{path}: empty file (a header line {','.join(VEHICLE_COLUMNS)} is required)"
-                )
-            _check_header(path, header)
-            body = fh.read()
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    text = decode_text(
+        read_input(path, "drive", InputError, TEXT_LIMIT_BYTES), path, "drive", InputError
+    )
+    header_line, _, body = text.partition("\n")
+    header = [h.strip() for h in header_line.strip().split(",")]
+    if not header_line.strip():
+        raise InputError(
+            f"{path}: empty file (a header line {','.join(VEHICLE_COLUMNS)} is required)"
+        )
+    _check_header(path, header)
     if not body.strip():
         raise InputError(f"{path}: no data rows after the header")
     usecols = [header.index(c) for c in VEHICLE_COLUMNS]
     try:
-        rows = np.loadtxt(
-            io.StringIO(body), delimiter=",", usecols=usecols, ndmin=2, dtype=np.float64
-        )
+        with warnings.catch_warnings():  # "input contained no data": said below, in one line
+            warnings.simplefilter("ignore", UserWarning)
+            rows = np.loadtxt(
+                io.StringIO(body), delimiter=",", usecols=usecols, ndmin=2, dtype=np.float64
+            )
     except ValueError as exc:  # numpy names the data row (0 = line 2) and the column
         raise InputError(f"{path}: {exc} (data rows counted from 0 after the header)") from None
+    if rows.shape[0] == 0:
+        raise InputError(f"{path}: no data rows after the header (only comments or blanks)")
     try:
         return check_vehicle(rows, first_line=2)
     except InputError as exc:

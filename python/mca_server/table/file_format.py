@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import struct
 import zlib
 from dataclasses import dataclass, replace
@@ -21,6 +22,7 @@ import numpy as np
 
 from mca_server.config import Config
 from mca_server.errors import TableError
+from mca_server.files import read_input
 from mca_server.table.axis import ARRAY_FIELDS, OPTIONAL_ARRAYS, AxisTable
 from mca_server.table.check import (
     DTYPES,
@@ -222,10 +224,7 @@ def _json_default(obj: Any) -> Any:
 def read(path: str | Path) -> tuple[TableHeader, dict[str, Any], list[AxisTable]]:
     """Read and check a table file: (header, resolved config dict, axis tables)."""
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise TableError(f"cannot read table '{p}': {exc.strerror}") from None
+    data = read_input(p, "table", TableError)
     try:
         return read_bytes(data)
     except TableError as exc:
@@ -233,8 +232,15 @@ def read(path: str | Path) -> tuple[TableHeader, dict[str, Any], list[AxisTable]
 
 
 def read_bytes(data: bytes) -> tuple[TableHeader, dict[str, Any], list[AxisTable]]:
-    """Check and decode a whole table file held in memory."""
-    data = bytes(data)
+    """Check and decode a whole table file held in memory; every failure is a TableError."""
+    try:
+        return _read_bytes(bytes(data))
+    except (RecursionError, OverflowError, MemoryError) as exc:
+        # a last guard: nesting, sizes or counts too large for Python to hold
+        raise TableError(f"bad table: {type(exc).__name__}: {exc}") from None
+
+
+def _read_bytes(data: bytes) -> tuple[TableHeader, dict[str, Any], list[AxisTable]]:
     if data[: len(MAGIC)] != MAGIC[: min(len(data), len(MAGIC))]:
         raise TableError(f"bad magic {data[:8]!r}, expected {MAGIC!r} (not an .mcat table)")
     if len(data) < HEADER_LEN + CRC_LEN:
@@ -294,6 +300,8 @@ def _metadata(raw: bytes) -> dict[str, Any]:
         meta = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
     except UnicodeDecodeError as exc:
         raise TableError(f"bad metadata: not UTF-8 ({exc.reason} at byte {exc.start})") from None
+    except RecursionError:
+        raise TableError("bad metadata JSON: nested too deeply") from None
     except ValueError as exc:
         raise TableError(f"bad metadata JSON: {exc}") from None
     if not isinstance(meta, dict):
@@ -415,7 +423,7 @@ def _array(
         raise TableError(
             f"{where}: array '{name}' offset {offset!r} is not a non-negative multiple of 8"
         )
-    count = int(np.prod(shape, dtype=np.int64))
+    count = math.prod(shape)  # exact: an absurd shape cannot overflow
     nbytes = count * DTYPES[dtype].itemsize
     if offset + nbytes > len(payload):
         raise TableError(
@@ -432,7 +440,7 @@ def _check_overlap(where: str, arrays: dict[str, Any]) -> None:
         if name not in arrays:  # an optional array absent (checked by the caller)
             continue
         spec = arrays[name]
-        nbytes = int(np.prod(spec["shape"], dtype=np.int64)) * DTYPES[dtype].itemsize
+        nbytes = math.prod(spec["shape"]) * DTYPES[dtype].itemsize
         if nbytes:
             spans.append((spec["offset"], spec["offset"] + nbytes, name))
     spans.sort()
@@ -445,7 +453,4 @@ def _check_overlap(where: str, arrays: dict[str, Any]) -> None:
 
 def table_hash(path: str | Path) -> str:
     """SHA-256 of the table file (hex)."""
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError as exc:
-        raise TableError(f"cannot read table '{path}': {exc.strerror}") from None
+    return hashlib.sha256(read_input(path, "table", TableError)).hexdigest()

@@ -15,9 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mca_server.config_keys import key_chunk_problem
 from mca_server.errors import ConfigError
-
-_FORBIDDEN = set("*$?#/ ")
 
 
 @dataclass(frozen=True)
@@ -29,11 +28,9 @@ class RigKeys:
 
     def __post_init__(self) -> None:
         for name, chunk in (("prefix", self.prefix), ("rig", self.rig)):
-            if not chunk or _FORBIDDEN & set(chunk):
-                raise ConfigError(
-                    f"'service.{name}' = {chunk!r} must be a non-empty key chunk without "
-                    "'/', wildcards or spaces"
-                )
+            problem = key_chunk_problem(chunk)
+            if problem:
+                raise ConfigError(f"'service.{name}' = {chunk!r} {problem} (one key chunk)")
 
     @property
     def base(self) -> str:
