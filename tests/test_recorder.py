@@ -1,5 +1,5 @@
 """MCAP recorder: every channel decodes with the mcap library; kill -9 loses <~100 ms;
-``mca log recover`` salvages the truncated file; a corrupted chunk is cut off, not read."""
+``mca log recover`` salvages the truncated file; a corrupted chunk is skipped, not read."""
 
 from __future__ import annotations
 
@@ -130,7 +130,9 @@ def test_recover_cli_and_corrupt_chunk(tmp_path: Path, capsys: pytest.CaptureFix
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     report = recover(bad, tmp_path / "bad_out.mcap")
-    assert report.stopped_at and 0 < report.messages["/platform/command"] < 300
+    # the damaged chunk is skipped, reading goes on at the next intact one
+    assert report.skipped == 1 and not report.stopped_at
+    assert 250 < report.messages["/platform/command"] < 300
     with open(tmp_path / "bad_out.mcap", "rb") as f:
         n = sum(1 for _ in make_reader(f, validate_crcs=True).iter_messages())
     assert n == report.total_messages

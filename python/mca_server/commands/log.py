@@ -24,6 +24,11 @@ def run(args: argparse.Namespace) -> int:
         f"{report.chunks} chunks, {report.total_messages} messages, {report.metadata} metadata, "
         f"{report.attachments} attachments -> {args.output}"
     )
+    if report.skipped:
+        print(
+            f"  skipped {report.skipped} damaged record(s), {report.bytes_skipped} bytes "
+            "(reading went on at the next intact chunk)"
+        )
     for topic, n in sorted(report.messages.items()):
         print(f"  {topic}: {n}")
     if report.stopped_at:

@@ -1,21 +1,37 @@
 """Salvage a truncated or corrupt MCAP file (e.g. the log of a server killed with -9).
 
-Records are read in order until the first one that is cut short or fails its CRC; every
-schema, channel, message, metadata record and attachment read before that point is written
-to a new, valid file (with summary and indexes). Messages of a chunk are kept only if the
-whole chunk is intact (its CRC checks).
+The records are walked in file order. Every intact schema, channel, message, metadata
+record and attachment is written to a new, valid file (with summary and indexes); the
+messages of a chunk are kept only if the whole chunk is intact (its CRC checks). A record
+that is cut short or damaged is skipped: reading resynchronises on the next intact chunk
+(a chunk opcode whose record parses and whose CRC checks), so one flipped byte costs one
+chunk, not the rest of the file. The output is written to a temporary file next to it and
+renamed at the end: a failed recover leaves no file behind.
 """
 
 from __future__ import annotations
 
+import io
+import os
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Footer, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from mca_server.errors import LogError
+from mca_server.files import check_output, read_input
+from mca_server.log.reader import MAGIC, MAX_CHUNK_BYTES
+
+_OP_CHUNK_BYTE = b"\x06"
+#: Bytes of a chunk record besides its compression name and data: opcode, length, start and
+#: end time, uncompressed size, CRC, the name's length, the data's length.
+_CHUNK_FIXED = 1 + 8 + 8 + 8 + 8 + 4 + 4 + 8
+#: Record opcodes of MCAP (header 0x01 ... data end 0x0F); another byte is no record.
+_OPCODES = range(0x01, 0x10)
 
 
 @dataclass
@@ -30,6 +46,8 @@ class RecoverReport:
     stopped_at: str = ""  # why reading stopped, if it did early
     bytes_read: int = 0
     bytes_total: int = 0
+    skipped: int = 0  # damaged records skipped (reading went on at the next intact chunk)
+    bytes_skipped: int = 0
 
     @property
     def total_messages(self) -> int:
@@ -39,77 +57,139 @@ class RecoverReport:
 def recover(src: str | Path, dst: str | Path) -> RecoverReport:
     """Copy every intact record of ``src`` into a valid MCAP ``dst``."""
     src, dst = Path(src), Path(dst)
-    if src.resolve() == dst.resolve():
+    check_output(dst, "recovered log", LogError)
+    if dst.exists() and src.resolve() == dst.resolve():
         raise LogError("recover: the output must be a different file than the input")
+    raw = read_input(src, "log", LogError)
+    if raw[:8] != MAGIC:
+        raise LogError(f"recover: nothing readable in '{src}' (not an MCAP file: bad magic)")
+    report = RecoverReport(bytes_total=len(raw))
+    partial = dst.with_name(f".{dst.name}.{os.getpid()}.partial")
     try:
-        fin = open(src, "rb")  # noqa: SIM115 - closed below
-    except OSError as exc:
-        raise LogError(f"cannot read log '{src}': {exc.strerror}") from None
-    report = RecoverReport(bytes_total=src.stat().st_size)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    with fin, open(dst, "wb") as fout:
-        writer = Writer(fout, chunk_size=1024 * 1024, compression=CompressionType.ZSTD)
-        writer.start(profile="ros2", library="mca-server/recover")
-        schema_map: dict[int, int] = {}
-        channel_map: dict[int, int] = {}
-
-        def add_schema(s: Schema) -> None:
-            if s.id not in schema_map:
-                schemas[s.id] = s
-                schema_map[s.id] = writer.register_schema(s.name, s.encoding, s.data)
-
-        def add_channel(c: Channel) -> None:
-            if c.id not in channel_map:
-                channels[c.id] = c
-                sid = schema_map.get(c.schema_id, 0) if c.schema_id else 0
-                channel_map[c.id] = writer.register_channel(
-                    c.topic, c.message_encoding, sid, dict(c.metadata)
-                )
-                report.messages.setdefault(c.topic, 0)
-
-        def add_message(m: Message) -> None:
-            if m.channel_id not in channel_map:
-                return  # a message whose channel record was lost cannot be decoded
-            writer.add_message(
-                channel_map[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence
-            )
-            report.messages[channels[m.channel_id].topic] += 1
-
-        reader = StreamReader(fin, emit_chunks=True, validate_crcs=False)
-        try:
-            for record in reader.records:
-                if isinstance(record, Schema):
-                    add_schema(record)
-                elif isinstance(record, Channel):
-                    add_channel(record)
-                elif isinstance(record, Message):
-                    add_message(record)
-                elif isinstance(record, Chunk):
-                    inner = breakup_chunk(record, validate_crc=True)
-                    for r in inner:
-                        if isinstance(r, Schema):
-                            add_schema(r)
-                        elif isinstance(r, Channel):
-                            add_channel(r)
-                        elif isinstance(r, Message):
-                            add_message(r)
-                    report.chunks += 1
-                elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
-                    report.metadata += 1
-                elif isinstance(record, Attachment):
-                    writer.add_attachment(
-                        record.create_time, record.log_time, record.name, record.media_type,
-                        record.data,
-                    )  # fmt: skip
-                    report.attachments += 1
-                elif isinstance(record, Footer):
-                    report.complete = True
-                report.bytes_read = fin.tell()
-        except Exception as exc:  # truncated or corrupt: keep what was read so far
-            report.stopped_at = f"{type(exc).__name__}: {exc}"[:200]
-        writer.finish()  # type: ignore[no-untyped-call]
-    if not channels and report.total_messages == 0 and report.metadata == 0:
-        raise LogError(f"recover: nothing readable in '{src}' ({report.stopped_at})")
+        with open(partial, "wb") as fout:
+            salvage = _Salvage(fout, report)
+            _walk(raw, salvage)
+            salvage.writer.finish()  # type: ignore[no-untyped-call]
+        if not salvage.channels and report.total_messages == 0 and report.metadata == 0:
+            raise LogError(f"recover: nothing readable in '{src}' ({report.stopped_at})")
+        os.replace(partial, dst)
+    finally:
+        partial.unlink(missing_ok=True)
     return report
+
+
+class _Salvage:
+    """The writer of the output and the ids it gave to the input's schemas and channels."""
+
+    def __init__(self, fout: io.BufferedWriter, report: RecoverReport) -> None:
+        self.writer = Writer(fout, chunk_size=1024 * 1024, compression=CompressionType.ZSTD)
+        self.writer.start(profile="ros2", library="mca-server/recover")
+        self.report = report
+        self.schema_map: dict[int, int] = {}
+        self.channel_map: dict[int, int] = {}
+        self.channels: dict[int, Channel] = {}
+
+    def add(self, record: McapRecord, inner: list[McapRecord] | None) -> None:
+        if isinstance(record, Chunk):
+            for r in inner or []:
+                self.add(r, None)
+            self.report.chunks += 1
+        elif isinstance(record, Schema):
+            if record.id not in self.schema_map:
+                self.schema_map[record.id] = self.writer.register_schema(
+                    record.name, record.encoding, record.data
+                )
+        elif isinstance(record, Channel):
+            self._channel(record)
+        elif isinstance(record, Message):
+            if record.channel_id in self.channel_map:  # else its channel record was lost
+                self.writer.add_message(
+                    self.channel_map[record.channel_id], record.log_time, record.data,
+                    record.publish_time, record.sequence,
+                )  # fmt: skip
+                self.report.messages[self.channels[record.channel_id].topic] += 1
+        elif isinstance(record, Metadata):
+            self.writer.add_metadata(record.name, dict(record.metadata))
+            self.report.metadata += 1
+        elif isinstance(record, Attachment):
+            self.writer.add_attachment(
+                record.create_time, record.log_time, record.name, record.media_type, record.data
+            )
+            self.report.attachments += 1
+        elif isinstance(record, Footer):
+            self.report.complete = True
+
+    def _channel(self, c: Channel) -> None:
+        if c.id in self.channel_map:
+            return
+        self.channels[c.id] = c
+        sid = self.schema_map.get(c.schema_id, 0) if c.schema_id else 0
+        self.channel_map[c.id] = self.writer.register_channel(
+            c.topic, c.message_encoding, sid, dict(c.metadata)
+        )
+        self.report.messages.setdefault(c.topic, 0)
+
+
+def _walk(raw: bytes, salvage: _Salvage) -> None:
+    report, off, n = salvage.report, 8, len(raw)
+    while off < n:
+        record, end = _record_at(raw, off)
+        inner = _chunk_records(record) if isinstance(record, Chunk) else None
+        if record is None or (isinstance(record, Chunk) and inner is None):
+            why = "cut short" if end > n else "damaged"
+            resume = _next_chunk(raw, off + 1)
+            if resume is None:
+                report.stopped_at = f"record at byte {off} is {why}; no intact chunk after it"
+                return
+            report.skipped += 1
+            report.bytes_skipped += resume - off
+            off = resume
+            continue
+        salvage.add(record, inner)
+        off = report.bytes_read = end
+        if isinstance(record, Footer):
+            return
+
+
+def _record_at(raw: bytes, off: int) -> tuple[McapRecord | None, int]:
+    """The record at ``off`` and where it ends, or (None, end) if it is not an intact
+    record (``end`` past the file if it is cut short)."""
+    if off + 9 > len(raw) or raw[off] not in _OPCODES:
+        return None, off + 9
+    (length,) = struct.unpack_from("<Q", raw, off + 1)
+    end = off + 9 + length
+    if end > len(raw):
+        return None, end
+    reader = StreamReader(io.BytesIO(raw[off:end]), skip_magic=True, emit_chunks=True)
+    try:
+        record: Any = next(iter(reader.records))
+    except Exception:
+        return None, end
+    if (
+        isinstance(record, Chunk)
+        and _CHUNK_FIXED + len(record.compression.encode()) + len(record.data) != end - off
+    ):  # the record length disagrees with the chunk's own: its framing is damaged
+        return None, end
+    return record, end
+
+
+def _chunk_records(chunk: Chunk) -> list[McapRecord] | None:
+    """The records of an intact chunk (its CRC checks), or None."""
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        return None
+    try:
+        return breakup_chunk(chunk, validate_crc=True)
+    except Exception:
+        return None
+
+
+def _next_chunk(raw: bytes, start: int) -> int | None:
+    """Offset of the next intact chunk at or after ``start`` that carries a CRC."""
+    at = raw.find(_OP_CHUNK_BYTE, start)
+    while at != -1:
+        record, _ = _record_at(raw, at)
+        crc_checked = isinstance(record, Chunk) and record.uncompressed_crc != 0
+        if crc_checked and _chunk_records(record) is not None:  # type: ignore[arg-type]
+            return at
+        at = raw.find(_OP_CHUNK_BYTE, at + 1)
+    return None

@@ -68,13 +68,48 @@ def decode(path: str | Path) -> Decoded:
     cmd = protocol.platform_command_array(log.topic("/platform/command").data)
     ticks = protocol.tick_timing_array(log.topic("/tick").data)
     inputs = protocol.received_motion_array(log.topic("/vehicle/motion").data)
-    events = [json.loads(p) for p in log.topics["/events"].parts] if "/events" in log.topics else []
-    rejected = (
-        [json.loads(p) for p in log.topics["/input/rejected"].parts]
-        if "/input/rejected" in log.topics
-        else []
-    )
+    events = _json_objects(log, "/events")
+    rejected = _json_objects(log, "/input/rejected")
     return Decoded(cmd, ticks, inputs, events, rejected, log)
+
+
+def _json_objects(log: log_read.Log, topic: str) -> list[dict[str, Any]]:
+    """The JSON objects of a topic; LogError naming the topic and message if one is damaged."""
+    if topic not in log.topics:
+        return []
+    out = []
+    for i, part in enumerate(log.topics[topic].parts):
+        try:
+            obj = json.loads(part)
+        except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
+            raise LogError(f"message {i} of '{topic}' is not JSON: {exc}") from None
+        if not isinstance(obj, dict):
+            raise LogError(f"message {i} of '{topic}' is not a JSON object")
+        out.append(obj)
+    return out
+
+
+def log_config(d: Decoded) -> tuple[dict[str, Any], float]:
+    """The config the log was recorded with and its tick rate (Hz), from the metadata
+    record ``config`` (it has no CRC); LogError naming the field if either is damaged."""
+    meta = d.log.metadata.get("config", {})
+    text = meta.get("json", "")
+    try:
+        cfg = json.loads(text) if text else {}
+    except (ValueError, RecursionError) as exc:
+        raise LogError(f"the log's metadata 'config' field 'json' is damaged: {exc}") from None
+    if not isinstance(cfg, dict):
+        raise LogError("the log's metadata 'config' field 'json' is not a JSON object")
+    raw_rate = meta.get("tick_rate_hz", "1000.0")
+    try:
+        rate = float(raw_rate)
+    except ValueError:
+        rate = math.nan
+    if not (math.isfinite(rate) and 0 < rate <= 1e6):
+        raise LogError(
+            f"the log's metadata 'config' field 'tick_rate_hz' = {raw_rate!r} is damaged"
+        )
+    return cfg, rate
 
 
 def _lost(inputs: np.ndarray) -> int:
@@ -95,7 +130,13 @@ def _limit_violations(commands: np.ndarray, cfg: dict[str, Any]) -> dict[str, in
     """Commands outside the configured limits (pos/vel/acc and angle/rate), per column."""
     if not cfg:
         return {}
-    row = commands["row"]
+    try:
+        return _violations(commands["row"], cfg)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LogError(f"the log's metadata 'config' lacks the platform limits: {exc!r}") from None
+
+
+def _violations(row: np.ndarray, cfg: dict[str, Any]) -> dict[str, int]:
     cols = {c: i for i, c in enumerate(protocol.COMMAND_COLUMNS)}
     tol = 1e-9
     out: dict[str, int] = {}
@@ -115,9 +156,9 @@ def _limit_violations(commands: np.ndarray, cfg: dict[str, Any]) -> dict[str, in
 def audit(d: Decoded) -> dict[str, Any]:
     """The timing/loss audit of a decoded log (no re-run of the core)."""
     ticks, cmds, inputs = d.ticks, d.commands, d.inputs
-    cfg_json = d.log.metadata.get("config", {}).get("json", "")
-    cfg = json.loads(cfg_json) if cfg_json else {}
-    rate = float(d.log.metadata.get("config", {}).get("tick_rate_hz", "1000.0"))
+    cfg, rate = log_config(d)
+    if len(ticks) == 0:
+        raise LogError(f"the log has no intact '/tick' message ({d.log.problem or 'none logged'})")
     period_ns = 1e9 / rate
     order = np.argsort(ticks["tick"], kind="stable")
     ticks = ticks[order]
@@ -313,7 +354,7 @@ def replay(
     t0 = time.perf_counter()
     d = decode(path)
     report = audit(d)
-    rate = float(d.log.metadata.get("config", {}).get("tick_rate_hz", "1000.0"))
+    _, rate = log_config(d)
     report["deterministic"] = None
     report["audit_time_s"] = round(time.perf_counter() - t0, 3)  # read + decode + audit
     t1 = time.perf_counter()
