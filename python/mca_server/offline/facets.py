@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
 from collections import deque
 from multiprocessing.connection import Connection
 
@@ -17,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import HalfspaceIntersection, QhullError
 
+from mca_server.offline.orphans import die_with_parent
 from mca_server.offline.qp import LpCounter, chebyshev_ball, solve_lp
 
 F64 = NDArray[np.float64]
@@ -138,8 +140,9 @@ def ball_and_facets(g: F64, w: F64, ball: Ball | None) -> tuple[Ball, FacetResul
     return ball, (mask, fcent, verts, failed, 0), LpCounter.lps - lp0
 
 
-def _facet_worker(conn: Connection) -> None:
+def _facet_worker(conn: Connection, parent_pid: int) -> None:
     """Helper process: facets of every batch of regions received, sent back in order."""
+    die_with_parent(parent_pid)
     while True:
         batch = conn.recv()
         if batch is None:
@@ -179,7 +182,9 @@ class FacetJobs:
             try:
                 ctx = multiprocessing.get_context("fork")
                 mine, theirs = ctx.Pipe()
-                self.proc = ctx.Process(target=_facet_worker, args=(theirs,), daemon=True)
+                self.proc = ctx.Process(
+                    target=_facet_worker, args=(theirs, os.getpid()), daemon=True
+                )
                 self.proc.start()
                 theirs.close()
                 self.conn = mine

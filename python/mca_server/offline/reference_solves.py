@@ -6,6 +6,7 @@ built, polished by their KKT systems where certified."""
 from __future__ import annotations
 
 import contextlib
+import functools
 import multiprocessing
 import os
 import time
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from mca_server.offline.orphans import die_with_parent
 from mca_server.offline.qp import (
     QpResult,
     QpSolver,
@@ -171,7 +173,7 @@ def _pool(processes: int, *, background: bool = False) -> ProcessPoolExecutor | 
     what the build leaves of the cores."""
     if processes < 1 or not _can_fork():
         return None
-    init = _lower_priority if background else None
+    init = functools.partial(_worker_init, os.getpid(), background)
     try:
         return ProcessPoolExecutor(max_workers=processes, mp_context=_FORK, initializer=init)
     except OSError:
@@ -181,9 +183,12 @@ def _pool(processes: int, *, background: bool = False) -> ProcessPoolExecutor | 
 BACKGROUND_NICE = 10  # niceness added to the background reference solvers
 
 
-def _lower_priority() -> None:
-    with contextlib.suppress(OSError, AttributeError):
-        os.nice(BACKGROUND_NICE)
+def _worker_init(parent_pid: int, background: bool) -> None:
+    """First thing in a worker: die with the build, then lower the priority if asked."""
+    die_with_parent(parent_pid)
+    if background:
+        with contextlib.suppress(OSError, AttributeError):
+            os.nice(BACKGROUND_NICE)
 
 
 _FORK = (
