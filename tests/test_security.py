@@ -136,3 +136,46 @@ def test_zenoh_config_pass_through_and_tuning(tmp_path: Path) -> None:
     (tmp_path / "bad.json5").write_text("{ mode: ")
     with pytest.raises(ConfigError, match=r"bad\.json5"):
         server_config(tmp_path / "bad.json5")
+
+
+def test_no_ghost_rig_and_no_borrowed_password(
+    secure_dir: tuple[Path, int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Only the server (the router's own session) declares ``mca/<rig>/alive``: a platform or
+    operator token is refused on ingress. A subject needs its certificate AND its user: the
+    platform certificate with the simulator's password gets no right at all."""
+    d, _port = secure_dir
+    monkeypatch.chdir(d)
+    router = zenoh.open(zenoh.Config.from_file(str(d / "server.json5")))
+    sessions: list[zenoh.Session] = []
+    try:
+        server_token = router.liveliness().declare_token("mca/rig1/alive")
+        heard: list[bytes] = []
+        router.declare_subscriber("mca/**", lambda s: heard.append(s.payload.to_bytes()))
+        op, plat, sim = (_session(d, who) for who in ("operator", "platform", "simulator"))
+        borrowed = {"transport.auth.usrpwd.user": "simulator",
+                    "transport.auth.usrpwd.password": "sim-change-me"}  # fmt: skip
+        thief = _session(d, "platform", **borrowed)
+        sessions += [op, plat, sim, thief]
+        ghosts = [plat.liveliness().declare_token("mca/ghost/alive"),
+                  op.liveliness().declare_token("mca/rig2/alive")]  # fmt: skip
+        time.sleep(0.5)
+
+        def alive(s: zenoh.Session) -> list[str]:
+            replies = s.liveliness().get("mca/*/alive", timeout=2.0)
+            return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
+
+        assert alive(router) == ["mca/rig1/alive"]  # no client token got in
+        # each client sees the server's token and its own (answered locally), no other
+        assert alive(op) == ["mca/rig1/alive", "mca/rig2/alive"]
+        assert alive(plat) == ["mca/ghost/alive", "mca/rig1/alive"]
+        for i in range(20):
+            thief.put("mca/rig1/vehicle/motion", b"thief %d" % i)  # dropped: no subject
+            sim.put("mca/rig1/vehicle/motion", b"sim %d" % i)
+        time.sleep(0.5)
+        assert heard and all(h.startswith(b"sim ") for h in heard), heard[:3]
+        del ghosts, server_token
+    finally:
+        for s in sessions:
+            s.close()  # type: ignore[no-untyped-call]
+        router.close()  # type: ignore[no-untyped-call]
