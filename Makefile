@@ -2,7 +2,7 @@
 PY ?= python3
 export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
-.PHONY: help install deps demo test lint test-rust test-py test-fast test-timing bench
+.PHONY: help install deps demo test lint test-rust test-py test-fast test-timing fuzz bench
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -36,6 +36,15 @@ test-fast:  ## the Python suite without the slow tests (quick feedback while wor
 test-timing:  ## tests with tight wall-clock thresholds: run alone, on a quiet machine
 	cargo test -p mca_core --locked -- --ignored
 	$(PY) -m pytest -q -m timing
+
+FUZZ_TESTS = wire csv config table log
+
+fuzz:  ## long seeded fuzzing: 20 000 examples per fuzz test, 100 000 per decoder/loader (~1 h)
+	PROPTEST_CASES=20000 cargo test -p mca_core --locked --release --test fuzz_table
+	for t in $(FUZZ_TESTS); do \
+		HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q -p no:cacheprovider \
+			--hypothesis-show-statistics --durations=0 tests/test_fuzz_$$t.py || exit 1; \
+	done
 
 test: install deps lint test-rust test-py  ## the whole test suite, set-up included (what CI runs)
 

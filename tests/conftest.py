@@ -19,13 +19,19 @@ from collections.abc import Iterator
 import pytest
 from hypothesis import HealthCheck, settings
 
+# No per-example deadline: it is a wall-clock threshold, which a loaded 2-core machine breaks.
 settings.register_profile(
-    "default", derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow]
+    "default",
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
 )
 settings.register_profile(
     "fuzz",
     derandomize=True,
     database=None,
+    deadline=None,
     max_examples=20_000,
     suppress_health_check=[HealthCheck.too_slow],
 )
