@@ -127,7 +127,7 @@ def test_3_a_drive_too_long_for_memory_is_refused_before_allocating(
     t0 = time.perf_counter()
     code, err = run_cli(capsys, "cue", str(csv), "-o", str(tmp_path / "o.csv"))
     line = one_error_line(err, "cue")
-    assert code == 2 and "GiB" in line and "'t'" in line and "99999001 commands" in line
+    assert code == 2 and "long.csv: " in line and "GiB" in line and "99999001 commands" in line
     assert time.perf_counter() - t0 < 30  # refused up front (gross bound, loaded machine)
 
 
