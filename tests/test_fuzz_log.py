@@ -7,6 +7,7 @@ Seeded; 100 examples per test in the suite, 20 000 with ``HYPOTHESIS_PROFILE=fuz
 
 from __future__ import annotations
 
+import contextlib
 import json
 import struct
 import tempfile
@@ -34,7 +35,8 @@ _IN, _OUT = _DIR / "in.mcap", _DIR / "out.mcap"
 
 
 def _valid() -> bytes:
-    limits = {k: v for k, v in config.default().to_dict().items() if k in ("translation", "rotation")}
+    full = config.default().to_dict()
+    limits = {k: full[k] for k in ("translation", "rotation")}
     meta = {"config": {"json": json.dumps(limits), "tick_rate_hz": "1000"}}  # what audit reads
     rec = Recorder(_DIR / "valid.mcap", chunk_size=512, metadata=meta)  # a few chunks
     _fill(rec, 8, time.monotonic_ns())
@@ -60,14 +62,10 @@ RECORDS = _records(VALID)
 
 def check(data: bytes) -> None:
     _IN.write_bytes(data)
-    try:
+    with contextlib.suppress(McaError):
         replay.audit(replay.decode(_IN))
-    except McaError:
-        pass
-    try:
+    with contextlib.suppress(LogError):
         log_read.read(_IN)
-    except LogError:
-        pass
     try:
         report = recover(_IN, _OUT)
     except LogError:

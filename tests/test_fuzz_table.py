@@ -96,16 +96,17 @@ paths = st.lists(st.sampled_from(KEYS), min_size=1, max_size=6)
 
 
 def edited(root: Any, path: list[str], value: Any) -> Any:
-    """A deep copy of ``root`` with the value at ``path`` replaced (array index: key length)."""
+    """A deep copy of ``root`` with the value at ``path`` replaced (array index, or the key of
+    an object that lacks ``key``: chosen by the key's length)."""
     root = json.loads(json.dumps(root))
     at = root
     for depth, key in enumerate(path):
         last = depth + 1 == len(path)
-        if isinstance(at, dict) and (last or key in at):
+        if isinstance(at, dict) and (last or at):
             if last:
                 at[key] = value
-            else:
-                at = at[key]
+            else:  # an absent key leads into one of the present ones (the edit always lands)
+                at = at[key] if key in at else at[sorted(at)[len(key) % len(at)]]
         elif isinstance(at, list) and at:
             i = len(key) % len(at)
             if last:

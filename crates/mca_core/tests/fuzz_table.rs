@@ -2,7 +2,7 @@
 //! hashes of a valid table. `Table::from_bytes` never panics, every refusal is a `CoreError`,
 //! and every table it accepts carries a config that hashes to its header's hash: no edited
 //! config gets past it. Seeded; `PROPTEST_CASES` cases per property (proptest's default 256
-//! in the suite; `make fuzz` runs 20 000 per property, 100 000 in all).
+//! in the suite; `make fuzz` runs 100 000 per property).
 
 mod writer;
 
@@ -85,7 +85,8 @@ fn json_value() -> impl Strategy<Value = Value> {
     })
 }
 
-/// Replace the value at a path of keys (object keys, or array indices modulo the length).
+/// Replace the value at a path of keys (object keys, or array indices modulo the length; a
+/// key an object lacks leads into one of its keys, by the key's length).
 fn set(root: &mut Value, path: &[String], value: Value) {
     let mut at = root;
     for (depth, key) in path.iter().enumerate() {
@@ -95,10 +96,20 @@ fn set(root: &mut Value, path: &[String], value: Value) {
                 map.insert(key.clone(), value);
                 return;
             }
-            Value::Object(map) => match map.get_mut(key) {
-                Some(next) => at = next,
-                None => return,
-            },
+            Value::Object(map) if !map.is_empty() => {
+                // an absent key leads into one of the present ones (the edit always lands)
+                let present = map.contains_key(key);
+                let i = key.len() % map.len();
+                let name = if present {
+                    key.clone()
+                } else {
+                    map.keys().nth(i).cloned().unwrap_or_default()
+                };
+                match map.get_mut(&name) {
+                    Some(next) => at = next,
+                    None => return,
+                }
+            }
             Value::Array(items) if !items.is_empty() => {
                 let i = key.len() % items.len();
                 if last {
@@ -182,13 +193,19 @@ proptest! {
     /// The embedded config edited with the header's hash left as it was: always refused,
     /// by the hash check; with the hash recomputed, accepted.
     #[test]
-    fn forged_config(path in meta_path(), value in json_value()) {
-        let mut p = parts(&[heave()], embedded());
+    fn forged_config(which in 0usize..6, value in json_value()) {
         let mut config = embedded();
-        let mut full = vec!["translation".to_string()];
-        full.extend(path);
-        set(&mut config, &full, value);
+        match which {
+            0..=2 => {
+                let limit = ["position_m", "velocity_m_s", "acceleration_m_s2"][which];
+                config["translation"]["heave"][limit] = value;
+            }
+            3 => config["engine"]["tick_rate_hz"] = value,
+            4 => config["service"]["rig"] = value,
+            _ => config["extra"] = value,
+        }
         prop_assume!(config != embedded());
+        let mut p = parts(&[heave()], embedded());
         p.meta["config"] = config.clone();
         let e = check(&assemble(&p))?;
         prop_assert!(
