@@ -6,7 +6,7 @@ mod writer;
 
 use mca_core::table::Table;
 use mca_core::CoreError;
-use serde_json::json;
+use serde_json::{json, Value};
 use writer::{assemble, encode, heave, parts, surge, with_axis_meta, Rng};
 
 /// Surge and sway of a symmetric platform: the same arrays under two names are kept once in
@@ -156,4 +156,15 @@ fn load_reads_a_file_and_names_a_missing_one() {
     assert!(matches!(e, CoreError::Io { .. }), "{e:?}");
     assert!(e.to_string().contains("missing.mcat"), "{e}");
     std::fs::remove_dir_all(&dir).expect("cleanup");
+}
+
+/// Unknown keys are ignored (docs/table-format.md), in `arrays` too, whatever their value:
+/// the Python reader does the same (found by tests/test_fuzz_table.py).
+#[test]
+fn an_unknown_array_entry_is_ignored() {
+    let bytes = with_axis_meta(&heave(), |axis| {
+        axis["arrays"]["config"] = Value::Null;
+        axis["arrays"]["from_a_newer_minor"] = json!({"offset": 3, "dtype": "f16"});
+    });
+    Table::from_bytes(&bytes).expect("unknown arrays are ignored");
 }

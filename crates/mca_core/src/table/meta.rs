@@ -148,6 +148,9 @@ impl AxisMeta {
         let arrays_fields = Fields::new(arrays_value, &arrays_where)?;
         let mut arrays = BTreeMap::new();
         for (name, spec) in arrays_fields.map {
+            if !super::TABLE_ARRAYS.iter().any(|a| a.name == name) {
+                continue; // an array of a newer minor version: ignored, as the Python reader
+            }
             let spec_where = format!("{where_}: array '{name}'");
             let g = Fields::new(spec, &spec_where)?;
             arrays.insert(
