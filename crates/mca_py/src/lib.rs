@@ -8,6 +8,7 @@ mod bounds;
 mod cueing;
 mod engine;
 mod errors;
+mod link;
 mod names;
 mod replay;
 mod rows;
@@ -39,5 +40,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<table::PyTable>()?;
     m.add_class::<cueing::PyCueing>()?;
     m.add_class::<engine::PyEngine>()?;
+    m.add_class::<link::PyLink>()?;
+    m.add_class::<link::PyQuery>()?;
+    m.add_function(wrap_pyfunction!(link::encode_platform_command, m)?)?;
+    m.add_function(wrap_pyfunction!(link::decode_vehicle_motion, m)?)?;
     Ok(())
 }
