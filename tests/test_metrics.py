@@ -36,6 +36,18 @@ def test_delay_at_the_cross_correlation_peak() -> None:
     assert abs(metrics.delay_s(x, y, dt) + 0.08) < 1.5e-3
 
 
+def test_delay_is_nan_when_the_correlation_peaks_outside_the_window() -> None:
+    # A slow signal and a copy 1.5 s late: within +-1 s the correlation only rises towards
+    # the edge, so there is no delay to report inside the window (not "1.0 s").
+    dt = 1e-3
+    t = np.arange(0, 60, dt)
+    x = np.sin(2 * np.pi * 0.02 * t) + 0.3 * np.sin(2 * np.pi * 0.05 * t + 1.0)
+    k = 1500
+    y = np.concatenate([np.full(k, x[0]), x[: len(x) - k]])
+    assert math.isnan(metrics.delay_s(x, y, dt))
+    assert abs(metrics.delay_s(x, y, dt, max_lag_s=2.0) - 1.5) < 0.05  # a broad peak
+
+
 def test_false_cue_mask_counts_opposite_signs_above_threshold() -> None:
     v = np.array([0.2, 0.2, -0.2, 0.1, 0.5, -0.5])
     s = np.array([-0.2, 0.2, 0.3, -0.3, -0.1, 0.16])

@@ -6,15 +6,16 @@ import argparse
 import time
 
 from mca_server import config
-from mca_server.drives import scenarios
-from mca_server.fidelity import evaluate
+from mca_server.drives import library, scenarios
+from mca_server.fidelity import evaluate, tuned_washout
 
 HELP = "objective cueing metrics of drives x algorithms x configs (CSV/JSON table)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("drives", nargs="*", metavar="DRIVE",
-                        help="built-in drive names, drive .csv or server .mcap files "
+                        help="built-in drive names, library drives (set:kind) or sets "
+                        "(@tune, @test, @builtin), drive .csv or server .mcap files "
                         f"(default: all built-in: {', '.join(scenarios.NAMES)})")  # fmt: skip
     parser.add_argument(
         "--config",
@@ -28,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bound", action="store_true",
                         help="add rmse_sf_bound: the least rmse_sf any algorithm could "
                         "reach within the config's limits (a QP per drive, cue_bound)")  # fmt: skip
+    parser.add_argument("--tuned-washout", metavar="W.toml",
+                        help="parameters of washout_tuned (default: the packaged file made "
+                        "by `mca tune --washout`)")  # fmt: skip
     parser.add_argument("--csv", metavar="OUT.csv", help="write every metric as CSV")
     parser.add_argument("--json", metavar="OUT.json", help="write every metric as JSON")
     parser.add_argument(
@@ -39,9 +43,10 @@ def run(args: argparse.Namespace) -> int:
     configs = [(p, config.load(p)) for p in args.config] if args.config else [
         ("default", config.default())
     ]  # fmt: skip
-    drives = [scenarios.load(d) for d in (args.drives or scenarios.NAMES)]
+    drives = library.expand(args.drives or ["@builtin"])
     algorithms = args.algorithm or list(evaluate.DEFAULT_ALGORITHMS)
-    jobs = evaluate.make_jobs(configs, drives, algorithms)
+    washout = tuned_washout.load(args.tuned_washout) if args.tuned_washout else None
+    jobs = evaluate.make_jobs(configs, drives, algorithms, washout)
     t0 = time.perf_counter()
     rows = evaluate.run_jobs(jobs, workers=args.jobs or None)
     if args.bound:

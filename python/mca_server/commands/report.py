@@ -13,8 +13,9 @@ HELP = "HTML report (plots, OMCT Bode, metrics with baselines) of one or more dr
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("drives", nargs="+", metavar="DRIVE",
-                        help="drive .csv, server .mcap, or a built-in name "
-                        f"({', '.join(scenarios.NAMES)})")  # fmt: skip
+                        help="drive .csv, server .mcap, a built-in name "
+                        f"({', '.join(scenarios.NAMES)}), a library drive (set:kind) or "
+                        "set (@tune, @test, @builtin)")  # fmt: skip
     parser.add_argument("--config", metavar="C.toml", help="config (default: packaged default)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--algorithm", action="append", choices=evaluate.ALGORITHMS,

@@ -72,7 +72,7 @@ def _speed(v_m_s: float) -> LongDemand:
     return lambda t, vx: ("speed", v_m_s)
 
 
-def _lane_path(
+def lane_path(
     sections_m: tuple[float, float, float, float, float],
     offset_m: float,
     lead_in_m: float,
@@ -95,7 +95,7 @@ def _lane_path(
 
 def _double_lane_change() -> FloatArray:
     v = 80.0 * KMH
-    path = _lane_path((15.0, 30.0, 25.0, 25.0, 15.0), 3.5, 50.0, 120.0)
+    path = lane_path((15.0, 30.0, 25.0, 25.0, 15.0), 3.5, 50.0, 120.0)
     return simulate((50.0 + 110.0 + 80.0) / v, v, _speed(v), path=path)
 
 
@@ -104,7 +104,7 @@ def _iso3888_2() -> FloatArray:
     lane1 = 1.1 * VEHICLE_WIDTH_M + 0.25
     lane3 = VEHICLE_WIDTH_M + 1.0
     offset = lane1 / 2 + 1.0 + lane3 / 2
-    path = _lane_path((12.0, 13.5, 11.0, 12.5, 12.0), offset, 40.0, 100.0)
+    path = lane_path((12.0, 13.5, 11.0, 12.5, 12.0), offset, 40.0, 100.0)
     P = VehicleParams(lookahead_s=0.3)  # the short sections need a tighter driver
     return simulate((40.0 + 61.0 + 60.0) / v, v, _speed(v), path=path, params=P)
 
@@ -177,20 +177,27 @@ def _sustained_curve() -> FloatArray:
     return simulate((straight + clothoid + 360.0) / v, v, _speed(v), path=path)
 
 
-def _sine_sweep() -> FloatArray:
-    v, f0, f1, sweep_s, lead_s = 80.0 * KMH, 0.1, 2.0, 30.0, 1.0
+def sine_sweep(
+    v_m_s: float, f1_hz: float, sweep_s: float, ay_m_s2: float, f0_hz: float = 0.1
+) -> FloatArray:
+    """Open-loop steering chirp ``f0 -> f1`` over ``sweep_s`` after 1 s, amplitude for
+    ``ay_m_s2`` steady-state lateral acceleration, speed held at ``v_m_s``."""
+    lead_s = 1.0
     P = VehicleParams()
-    ay_target = 2.0
-    delta0 = ay_target * (P.wheelbase_m + P.understeer_rad_per_m_s2 * v * v) / (v * v)
+    delta0 = ay_m_s2 * (P.wheelbase_m + P.understeer_rad_per_m_s2 * v_m_s**2) / v_m_s**2
 
     def steer(t: float) -> float:
         tau = t - lead_s
         if tau < 0.0 or tau > sweep_s:
             return 0.0
-        phase = 2.0 * math.pi * (f0 * tau + 0.5 * (f1 - f0) / sweep_s * tau * tau)
+        phase = 2.0 * math.pi * (f0_hz * tau + 0.5 * (f1_hz - f0_hz) / sweep_s * tau * tau)
         return delta0 * math.sin(phase)
 
-    return simulate(lead_s + sweep_s + 2.0, v, _speed(v), steer=steer, params=P)
+    return simulate(lead_s + sweep_s + 2.0, v_m_s, _speed(v_m_s), steer=steer, params=P)
+
+
+def _sine_sweep() -> FloatArray:
+    return sine_sweep(80.0 * KMH, 2.0, 30.0, 2.0)
 
 
 _BUILDERS: dict[str, Callable[[], FloatArray]] = {

@@ -7,7 +7,9 @@ engine unchanged. ``run_jobs`` runs them with ``concurrent.futures.ProcessPoolEx
 (``build.cached_table_path``), so workers only read them.
 
 Algorithms: ``mpc`` (the explicit MPC in the core), ``washout`` (the classical washout of
-Table 1 in the core), ``implicit`` (the same MPC solved online by Clarabel every tick,
+Table 1 in the core), ``washout_tuned`` (the same washout with the parameters of
+``mca tune --washout``, ``tuned_washout``; the packaged file unless a job names others),
+``implicit`` (the same MPC solved online by Clarabel every tick,
 ``baselines.implicit``; slow -- Python loop), ``adaptive`` (Nahon-Reid, ``adaptive``),
 ``optimal`` (Sivan / Telban LQ filter, ``optimal``).
 """
@@ -16,7 +18,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import TypeVar
@@ -31,9 +33,11 @@ from mca_server.fidelity import metrics
 FloatArray = NDArray[np.float64]
 T = TypeVar("T")
 R = TypeVar("R")
-ALGORITHMS = ("mpc", "washout", "implicit", "adaptive", "optimal")
+ALGORITHMS = ("mpc", "washout", "washout_tuned", "implicit", "adaptive", "optimal")
 #: Default algorithms of ``mca evaluate`` (the implicit MPC is slow; ask for it).
-DEFAULT_ALGORITHMS = ("mpc", "washout", "adaptive", "optimal")
+DEFAULT_ALGORITHMS = ("mpc", "washout", "washout_tuned", "adaptive", "optimal")
+#: Tuned washout parameters ``{axis: {key: value}}`` (``tuned_washout.load``).
+WashoutParams = Mapping[str, Mapping[str, float]]
 
 
 @dataclass(frozen=True)
@@ -45,9 +49,23 @@ class Job:
     drive_label: str
     drive: FloatArray
     algorithm: str
+    #: ``washout_tuned``: its parameters (None = the packaged tuned file).
+    washout: WashoutParams | None = None
 
 
-def simulate(cfg: Config, vehicle: FloatArray, algorithm: str) -> FloatArray:
+def tuned(cfg: Config, washout: WashoutParams | None = None) -> Config:
+    """``cfg`` with the tuned washout (``washout`` or the packaged file), its table file in
+    the cache (re-labelled from ``cfg``'s: the washout reads no table region)."""
+    from mca_server.fidelity import tuned_washout
+
+    t = tuned_washout.with_washout(cfg, washout if washout is not None else tuned_washout.load())
+    tuned_washout.cached_table(t, cfg)
+    return t
+
+
+def simulate(
+    cfg: Config, vehicle: FloatArray, algorithm: str, washout: WashoutParams | None = None
+) -> FloatArray:
     """The simulator output (m, 19) of ``algorithm`` on ``vehicle``."""
     from mca_server.online.cue import cue
 
@@ -55,6 +73,8 @@ def simulate(cfg: Config, vehicle: FloatArray, algorithm: str) -> FloatArray:
         return cue(cfg, vehicle, algorithm="mpc")
     if algorithm == "washout":
         return cue(cfg, vehicle, algorithm="washout")
+    if algorithm == "washout_tuned":
+        return cue(tuned(cfg, washout), vehicle, algorithm="washout")
     if algorithm == "implicit":
         from mca_server.fidelity import baselines
         from mca_server.offline.table_builder import cached_table_path
@@ -101,7 +121,9 @@ def core_run(cfg: Config, vehicle: FloatArray, algorithm: str) -> tuple[FloatArr
     return out, ticks
 
 
-def measure(cfg: Config, drive: FloatArray, algorithm: str) -> tuple[FloatArray, dict[str, object]]:
+def measure(
+    cfg: Config, drive: FloatArray, algorithm: str, washout: WashoutParams | None = None
+) -> tuple[FloatArray, dict[str, object]]:
     """Simulate ``algorithm`` on ``drive`` and compute every metric: (output, flat metrics).
 
     The core's algorithms run tick by tick (``core_run``) so that the saturation bounds
@@ -111,6 +133,8 @@ def measure(cfg: Config, drive: FloatArray, algorithm: str) -> tuple[FloatArray,
     ticks = None
     if algorithm in ("mpc", "washout"):
         sim, ticks = core_run(cfg, drive, algorithm)
+    elif algorithm == "washout_tuned":
+        sim, ticks = core_run(tuned(cfg, washout), drive, "washout")
     else:
         sim = simulate(cfg, drive, algorithm)
     elapsed = time.perf_counter() - t0
@@ -123,7 +147,7 @@ def measure(cfg: Config, drive: FloatArray, algorithm: str) -> tuple[FloatArray,
 
 def run_job(job: Job) -> dict[str, object]:
     """Run one job: simulate, then every metric. Pure (config + drive in, metrics out)."""
-    _, metrics_row = measure(job.config, job.drive, job.algorithm)
+    _, metrics_row = measure(job.config, job.drive, job.algorithm, job.washout)
     row: dict[str, object] = {
         "config": job.config_label,
         "config_hash": job.config.hash[:12],
@@ -166,6 +190,8 @@ def _pool_map(fn: Callable[[T], R], items: Sequence[T], workers: int | None) -> 
 def run_jobs(jobs: Sequence[Job], workers: int | None = None) -> list[dict[str, object]]:
     """Run ``jobs`` on ``workers`` processes (default: every core); rows in job order."""
     prepare_tables({j.config.hash: j.config for j in jobs}.values())
+    for j in {j.config.hash: j for j in jobs if j.algorithm == "washout_tuned"}.values():
+        tuned(j.config, j.washout)  # its table, written once before the workers read it
     return _pool_map(run_job, jobs, workers)
 
 
@@ -190,12 +216,13 @@ def make_jobs(
     configs: Sequence[tuple[str, Config]],
     drives: Sequence[tuple[str, FloatArray]],
     algorithms: Sequence[str],
+    washout: WashoutParams | None = None,
 ) -> list[Job]:
     for a in algorithms:
         if a not in ALGORITHMS:
             raise McaError(f"unknown algorithm '{a}' (known: {', '.join(ALGORITHMS)})")
     return [
-        Job(cfg, clabel, dlabel, drive, a)
+        Job(cfg, clabel, dlabel, drive, a, washout)
         for clabel, cfg in configs
         for dlabel, drive in drives
         for a in algorithms

@@ -7,8 +7,10 @@ canal-perceived versions (``mca_server.fidelity.vestibular``). Per axis:
 ``rmse``            RMS of ``sim - vehicle`` (m/s^2 or rad/s)
 ``rmse_perceived``  same after the vestibular model
 ``corr``            Pearson correlation of the raw signals (NaN if one is constant)
-``delay_s``         lag of the peak of the cross-correlation of the mean-removed raw signals,
-                    searched within +-``MAX_LAG_S``; positive = the simulator lags
+``delay_s``         lag of the highest interior peak of the normalised cross-correlation of
+                    the mean-removed raw signals within +-``MAX_LAG_S`` (parabolic sub-sample
+                    refinement); NaN if it has no peak inside the window (a correlation
+                    still rising at the edge); positive = the simulator lags
 ``false_cue_s``     time with the perceived sim and vehicle of opposite sign while both exceed
                     the threshold (0.15 m/s^2 specific force, seed Table 3; 2 deg/s rate)
 ``false_cue_share`` the same as a share of the drive
@@ -118,13 +120,18 @@ def delay_s(
     ea = np.where(pos, ca[n - L], ca[n] - ca[L])
     eb = np.where(pos, cb[n] - cb[L], cb[n - L])
     rho = xc / np.sqrt(np.maximum(ea * eb, 1e-300))
-    k = int(np.argmax(rho))
-    lag = float(lags[k])
-    if 0 < k < len(rho) - 1:
-        y0, y1, y2 = rho[k - 1], rho[k], rho[k + 1]
-        den = y0 - 2 * y1 + y2
-        if den < 0:
-            lag += 0.5 * (y0 - y2) / den
+    # The highest positive local maximum strictly inside the window: a correlation that
+    # still rises at the window's edge has no peak there (a high-passed cue leads its
+    # input at low frequency), and reporting the edge would be the window, not a delay.
+    inner = np.flatnonzero(
+        (rho[1:-1] > 0) & (rho[1:-1] >= rho[:-2]) & (rho[1:-1] > rho[2:])
+    )  # fmt: skip
+    if len(inner) == 0:
+        return math.nan
+    k = int(inner[np.argmax(rho[1:-1][inner])]) + 1
+    y0, y1, y2 = rho[k - 1], rho[k], rho[k + 1]
+    den = y0 - 2 * y1 + y2
+    lag = float(lags[k]) + (0.5 * (y0 - y2) / den if den < 0 else 0.0)
     return lag * dt_s
 
 
@@ -175,12 +182,13 @@ def axis_metrics(
             "false_cue_s": float(fc.sum()) * dt,
             "false_cue_share": float(fc.mean()),
         }
-        row.update(_workspace(axis, sim, config, dt))
+        row.update(workspace(axis, sim, config, dt))
         out[axis] = row
     return out
 
 
-def _workspace(axis: str, sim: FloatArray, config: Config, dt_s: float) -> dict[str, float]:
+def workspace(axis: str, sim: FloatArray, config: Config, dt_s: float) -> dict[str, float]:
+    """The ``*_use``, ``bound_*`` and ``violations`` metrics of one axis row."""
     lin, rot = _WORKSPACE[axis]
     row: dict[str, float] = {}
     viol = np.zeros(sim.shape[0], dtype=bool)

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mca_server.config import Config
-from mca_server.drives import scenarios
+from mca_server.drives import library
 from mca_server.fidelity import actuators_plot, evaluate, metrics, omct
 
 FloatArray = NDArray[np.float64]
@@ -241,8 +241,10 @@ def build(
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    drives = [scenarios.load(s) for s in sources]
+    drives = library.expand(sources)
     evaluate.prepare_tables([cfg])
+    if "washout_tuned" in algorithms:
+        evaluate.tuned(cfg)  # its table, written once before the workers read it
     n_workers = workers or evaluate.default_workers()
     omct_res: dict[str, dict[str, list[omct.Point]]] = {}
     pending_omct: dict[str, list[Future[dict[str, list[omct.Point]]]]] = {}
