@@ -111,7 +111,9 @@ SUPERVISOR = {
         "first half and decays to zero over the second",
     ),
     "engage_time_s": Key(2.0, 0.05, 60.0, "s", "duration of the engage ramp"),
-    "park_time_s": Key(4.0, 0.05, 120.0, "s", "upper bound on the parking manoeuvre"),
+    "park_time_s": Key(
+        12.0, 0.05, 120.0, "s", "upper bound on the parking manoeuvre (12 s: below perception)"
+    ),
     "max_specific_force_m_s2": Key(
         30.0, 1.0, 1000.0, "m/s^2", "input rejected if the magnitude of its specific force is above"
     ),

@@ -15,6 +15,7 @@
 //! | `platform.rs` | the double-integrator platform model |
 //! | `washout.rs` | the classical washout baseline (Table 1) |
 //! | `supervisor.rs` | idle / engaging / running / parking / fault |
+//! | `transition.rs` | the park and engage laws below perception (used by `cueing/`) |
 //! | `sample.rs` | vehicle samples, their validation, the command row, tick diagnostics |
 //! | `cueing/` | one tick of all axes ([`cueing::Cueing`]) |
 //! | `step.rs` | one tick in order: requests → inputs → tick (engine, drive, replay) |
@@ -46,6 +47,7 @@ pub mod supervisor;
 pub mod table;
 #[cfg(test)]
 mod test_tables;
+pub mod transition;
 pub mod washout;
 
 pub use error::CoreError;

@@ -129,18 +129,23 @@ def measure(
     The core's algorithms run tick by tick (``core_run``) so that the saturation bounds
     come from the core's own diagnostics; the others report only output-based bounds.
     """
+    from mca_server.fidelity import transitions
+
     t0 = time.perf_counter()
     ticks = None
-    if algorithm in ("mpc", "washout"):
-        sim, ticks = core_run(cfg, drive, algorithm)
-    elif algorithm == "washout_tuned":
-        sim, ticks = core_run(tuned(cfg, washout), drive, "washout")
+    core = {"mpc": (cfg, "mpc"), "washout": (cfg, "washout")}
+    if algorithm == "washout_tuned":
+        core[algorithm] = (tuned(cfg, washout), "washout")
+    if algorithm in core:
+        sim, ticks = core_run(core[algorithm][0], drive, core[algorithm][1])
     else:
         sim = simulate(cfg, drive, algorithm)
     elapsed = time.perf_counter() - t0
     row: dict[str, object] = dict(metrics.flatten(metrics.evaluate(drive, sim, cfg)))
+    row.update(transitions.overshoot_metrics(drive, sim, cfg))
     if ticks is not None:
         row.update(metrics.core_bounds(ticks))
+        row.update(transitions.transition_metrics(core[algorithm][0], drive, core[algorithm][1]))
     row["cue_time_s"] = elapsed
     return sim, row
 
@@ -233,7 +238,8 @@ def make_jobs(
 SHOWN = (
     "config", "drive", "algorithm", "rmse_sf", "rmse_sf_bound", "rmse_sf_perceived",
     "surge.rmse", "sway.rmse", "surge.delay_s", "sway.delay_s", "sway.false_cue_s",
-    "surge.pos_use", "sway.pos_use", "sway.tilt_rate_use", "violations",
+    "surge.pos_use", "sway.pos_use", "sway.tilt_rate_use", "violations", "engage.sf_dev",
+    "park.sf_start", "park.sf_max", "park.tilt_rate_deg_s", "sway.return_overshoot",
 )  # fmt: skip
 
 

@@ -7,12 +7,14 @@ use crate::locate::Location;
 use crate::platform::DofState;
 use crate::saturation::{Bound, DofBounds};
 use crate::table::{AxisTable, Table};
+use crate::transition::{self, DofKind, ParkPlan};
 use crate::washout::{WashoutAxis, WashoutKind};
 use crate::CoreError;
 
-/// ω = `PARK_OMEGA_TIMES / park_time_s`.
-pub(super) const PARK_OMEGA_TIMES: f64 = 24.0;
-/// Parking and holding use at most this fraction of each DOF's acceleration limit.
+/// Holding an `off` axis at neutral uses the park field's rate ω = `PARK_OMEGA_TIMES /
+/// park_time_s` (the park itself: `transition`).
+pub(super) const PARK_OMEGA_TIMES: f64 = transition::PARK_OMEGA_TIMES;
+/// Holding uses at most this fraction of each DOF's acceleration limit.
 const SOFT_ACC_FRACTION: f64 = 0.5;
 /// Idle holds still: velocity decays with this time constant (s).
 const HOLD_TAU_S: f64 = 0.25;
@@ -51,6 +53,11 @@ pub(super) struct Axis {
     pub(super) tilt: Option<(DofState, DofBounds)>,
     /// Platform angle = tilt_sign · model tilt.
     pub(super) tilt_sign: f64,
+    /// The park's budgets of the linear and the tilt DOF, fixed when Parking starts.
+    pub(super) park: [ParkPlan; 2],
+    /// What the linear DOF's park budget starts from (yaw: a rotation).
+    lin_kind: DofKind,
+    gravity_m_s2: f64,
 }
 
 fn soft(u: f64, l: &DofLimits) -> f64 {
@@ -173,6 +180,7 @@ impl Axis {
                 ),
                 _ => self.cue_law(ramp * reference, dt_s, law),
             },
+            Mode::Park { .. } => (self.park_law(), None, None),
             m => (mode_law(m, self.lin, &self.lin_bounds, dt_s), None, None),
         };
         let lin = if mode == Mode::Stop {
@@ -182,7 +190,9 @@ impl Axis {
         };
         let tilt = self.tilt.map(|(s, b)| {
             let law = match (mode, tilt_law) {
+                (Mode::Cue { ramp }, Some(u)) if ramp < 1.0 => transition::cap_rate(u, s, dt_s),
                 (Mode::Cue { .. }, Some(u)) => u,
+                (Mode::Park { .. }, _) => self.park[1].field(s),
                 (Mode::Cue { .. }, None) => mode_law(
                     Mode::Park {
                         omega_rad_s: park_omega_rad_s,
@@ -205,6 +215,25 @@ impl Axis {
             tilt_acc: tilt.map_or(0.0, |t| t.acc),
             tilt_bound: tilt.map_or(Bound::None, |t| t.bound),
             loc,
+        }
+    }
+
+    /// Fix the park's budgets for the current state (`transition::fit_budget`).
+    pub(super) fn plan_park(&mut self, park_time_s: f64) {
+        let l = self.lin_bounds.limits;
+        self.park[0] = transition::fit_budget(self.lin, &l, self.lin_kind, park_time_s);
+        if let Some((s, b)) = self.tilt {
+            self.park[1] = transition::fit_budget(s, &b.limits, DofKind::Rotation, park_time_s);
+            let tilt_plan = self.park[1];
+            self.park[0].coordinate(self.lin, &l, s, &tilt_plan, self.gravity_m_s2);
+        }
+    }
+
+    /// The rail's park law: tilt-coordinated on a 2-DOF axis (`ParkPlan::coordinated`).
+    fn park_law(&self) -> f64 {
+        match self.tilt {
+            Some((s, _)) => self.park[0].coordinated(self.lin, s.pos, self.gravity_m_s2),
+            None => self.park[0].field(self.lin),
         }
     }
 
@@ -296,5 +325,12 @@ pub(super) fn build_axis(
         lin_bounds,
         tilt,
         tilt_sign,
+        park: [ParkPlan::default(); 2],
+        lin_kind: if i == YAW {
+            DofKind::Rotation
+        } else {
+            DofKind::Linear
+        },
+        gravity_m_s2: cfg.mpc.gravity_m_s2,
     })
 }

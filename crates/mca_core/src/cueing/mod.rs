@@ -176,6 +176,12 @@ impl Cueing {
         self.supervisor
             .update(self.tick, self.last_input_tick, neutral, self.supervised);
         let state = self.supervisor.state();
+        if state == SupervisorState::Parking && self.supervisor.entered_tick() == self.tick {
+            let park_time_s = self.cfg.supervisor.park_time_s;
+            for axis in &mut self.axes {
+                axis.plan_park(park_time_s);
+            }
+        }
         let park = self.park_omega_rad_s;
         let mode = match state {
             // hold, then act: the held reference fades out before a stale-input park

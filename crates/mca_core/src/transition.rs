@@ -1,0 +1,171 @@
+//! Transitions the driver cannot feel: the park trajectory (operator park and stale-input
+//! park) and the tilt-rate cap while engaging.
+//!
+//! **Park.** At the tick the supervisor enters Parking, each DOF gets a [`ParkPlan`]: an
+//! acceleration budget `A` and a speed cap `V` for a velocity field to neutral,
+//! `v_des = −sign(x)·min(V, √(2·0.8·A|x|), ω|x|)` tracked with gain `4ω` and clamped to `±A`
+//! (the √ branch brakes at `0.8·A`, so the field is trackable with `A`). The budgets start at
+//! the perception thresholds — `A = 0.25 m/s²` on the linear DOFs (below the 0.3 m/s²
+//! target), `V = 2.7 °/s` on the tilt and yaw DOFs (below the 3 °/s target) — and are raised
+//! only as far as needed for the estimated return to fit in 60 % of
+//! `supervisor.park_time_s` ([`fit_budget`]); never above half the acceleration limit or
+//! the velocity limit.
+//!
+//! On the 2-DOF axes the return is **tilt-coordinated** where the rail has room for it
+//! ([`ParkPlan::coordinate`]): the rail's law is
+//! `−g·sin θ + a_ret`, so the specific force felt on the axis, `a + g·sin θ`, is the rail's
+//! own return acceleration `a_ret` (|a_ret| ≤ A) while the tilt comes back at its gentle
+//! rate. Where the rail cannot absorb the tilt's gravity component (a large tilt needs
+//! `g·θ²/(2V)` of rail velocity) the tilt returns uncompensated and the felt force fades at
+//! the tilt's gentle rate from what the cue left; the rail returns on its own budget.
+//!
+//! **Engage.** While the reference ramps in, the tilt rate is capped at the same 2.7 °/s, so
+//! the tilt coordination does not rotate the driver perceptibly on the way in.
+//!
+//! Every output here is a *law* command: the caller clamps it with the saturation and the
+//! viability guard as always, so the limits hold on every tick whatever these laws ask.
+
+use crate::config::DofLimits;
+use crate::platform::DofState;
+
+/// Linear acceleration budget of a park (m/s²): below the 0.3 m/s² perception target.
+pub const PARK_ACC_M_S2: f64 = 0.25;
+/// Tilt and yaw rate cap of a park and of the engage (rad/s): 2.7 °/s, below 3 °/s.
+pub const PERCEIVED_RATE_RAD_S: f64 = 2.7 * std::f64::consts::PI / 180.0;
+/// The estimated return must fit in this share of `park_time_s` (the rest: the field's
+/// exponential tail to the neutral tolerance).
+pub const PARK_TIME_SHARE: f64 = 0.6;
+/// The field brakes at this share of the budget (the rest is the tracking margin).
+pub const BRAKE_SHARE: f64 = 0.8;
+/// The linear part of the field has the rate ω = `PARK_OMEGA_TIMES / park_time_s`.
+pub const PARK_OMEGA_TIMES: f64 = 24.0;
+/// Budgets never exceed this share of the DOF's acceleration limit.
+pub const MAX_ACC_SHARE: f64 = 0.5;
+
+/// What a park may use on one DOF.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ParkPlan {
+    /// Acceleration budget `A` (m/s² or rad/s²).
+    pub acc: f64,
+    /// Speed cap `V` (m/s or rad/s).
+    pub vel: f64,
+    /// Rate ω of the field's linear part (1/s).
+    pub omega: f64,
+    /// 1 if the rail cancels the tilt's gravity component during the park, else 0
+    /// ([`ParkPlan::coordinate`]).
+    pub coordination: f64,
+}
+
+/// Which budget a DOF starts from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DofKind {
+    /// A rail (surge, sway, heave): the specific force is the acceleration.
+    Linear,
+    /// A rotation (tilt, yaw): the rate is what is perceived.
+    Rotation,
+}
+
+/// Time (s) to bring `s` to rest at 0 with acceleration `a` and speed cap `v`: stop the
+/// current velocity, then a trapezoid (or triangle) of the field (braking at `0.8·a`).
+pub fn return_time_s(s: DofState, a: f64, v: f64) -> f64 {
+    let stop = s.vel.abs() / a;
+    let d = (s.pos + s.vel * s.vel.abs() / (2.0 * a)).abs();
+    let b = BRAKE_SHARE * a;
+    // Accelerate at a up to the peak speed, cruise, brake at b.
+    let per_peak2 = 1.0 / (2.0 * a) + 1.0 / (2.0 * b); // ramp distance / peak²
+    let peak = v.min((d / per_peak2).sqrt());
+    let ramps = peak / a + peak / b;
+    stop + ramps + (d - per_peak2 * peak * peak).max(0.0) / peak.max(1e-12)
+}
+
+/// The plan of one DOF at state `s`: the perception budget, raised by one common factor
+/// (bisection) until the return fits in `PARK_TIME_SHARE · park_time_s`, within the limits.
+pub fn fit_budget(s: DofState, l: &DofLimits, kind: DofKind, park_time_s: f64) -> ParkPlan {
+    let a_max = MAX_ACC_SHARE * l.acc_max;
+    let (a0, v0) = match kind {
+        DofKind::Linear => (PARK_ACC_M_S2.min(a_max), l.vel_max),
+        DofKind::Rotation => (a_max, PERCEIVED_RATE_RAD_S.min(l.vel_max)),
+    };
+    let budget = |k: f64| ((a0 * k).min(a_max), (v0 * k).min(l.vel_max));
+    let target = PARK_TIME_SHARE * park_time_s;
+    let fits = |k: f64| {
+        let (a, v) = budget(k);
+        return_time_s(s, a, v) <= target
+    };
+    let mut k = 1.0;
+    if !fits(1.0) {
+        let (mut lo, mut hi) = (1.0, 2.0);
+        while !fits(hi) && budget(hi) != budget(hi * 0.5) {
+            (lo, hi) = (hi, hi * 2.0);
+        }
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if fits(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        k = hi;
+    }
+    let (acc, vel) = budget(k);
+    ParkPlan {
+        acc,
+        vel,
+        omega: PARK_OMEGA_TIMES / park_time_s,
+        coordination: 0.0,
+    }
+}
+
+impl ParkPlan {
+    /// The field's acceleration towards neutral for `s` (|result| ≤ `acc`).
+    pub fn field(&self, s: DofState) -> f64 {
+        let d = s.pos.abs();
+        let brake = 2.0 * BRAKE_SHARE * self.acc * d;
+        let v_des = -s.pos.signum() * self.vel.min(brake.sqrt()).min(self.omega * d);
+        (4.0 * self.omega * (v_des - s.vel)).clamp(-self.acc, self.acc)
+    }
+
+    /// The rail's law on a 2-DOF axis: cancel the tilt's gravity component (model tilt
+    /// `tilt_rad`: felt force `a + g·sin θ`) if the plan coordinates, plus the field's return.
+    pub fn coordinated(&self, s: DofState, tilt_rad: f64, gravity_m_s2: f64) -> f64 {
+        -self.coordination * gravity_m_s2 * tilt_rad.sin() + self.field(s)
+    }
+
+    /// Decide, at the park's start, whether the rail (this plan, state `lin`, `limits`) can
+    /// cancel the gravity component of a tilt returning under `tilt_plan` from `tilt`: the
+    /// rail velocity it needs, `g·θ²/(2V)` (θ where the tilt would stop, V its rate cap), must
+    /// stay within half the velocity limit, and the travel, `g·θ³/(6V²)`, must fit between
+    /// where the rail stops and 80 % of its limit. Otherwise the tilt returns uncompensated:
+    /// the felt force then fades at the tilt's gentle rate from what the cue left.
+    pub fn coordinate(
+        &mut self,
+        lin: DofState,
+        l: &DofLimits,
+        tilt: DofState,
+        tilt_plan: &ParkPlan,
+        g: f64,
+    ) {
+        let a_t = tilt_plan.acc.max(1e-12);
+        let th = (tilt.pos + tilt.vel * tilt.vel.abs() / (2.0 * a_t)).abs();
+        let w = tilt_plan.vel.max(1e-12);
+        let dv = g * th * th / (2.0 * w);
+        let dx = g * th * th * th / (6.0 * w * w);
+        let stop = (lin.pos + lin.vel * lin.vel.abs() / (2.0 * self.acc)).abs();
+        let fits = dv <= 0.5 * l.vel_max && stop + dx <= 0.8 * l.pos_max;
+        self.coordination = if fits { 1.0 } else { 0.0 };
+    }
+}
+
+/// The tilt law `u` capped so that the tilt rate after the tick stays within
+/// `PERCEIVED_RATE_RAD_S` (a rate already beyond it is only brought back).
+pub fn cap_rate(u: f64, s: DofState, dt_s: f64) -> f64 {
+    let w = PERCEIVED_RATE_RAD_S;
+    let lo = ((-w - s.vel) / dt_s).min(0.0);
+    let hi = ((w - s.vel) / dt_s).max(0.0);
+    u.clamp(lo, hi)
+}
+
+#[cfg(test)]
+#[path = "transition_tests.rs"]
+mod tests;

@@ -1,0 +1,169 @@
+//! The park budgets and a park of a 2-DOF axis through the real saturation: below the
+//! perception targets whenever the park time allows, inside the limits always.
+
+use super::*;
+use crate::saturation::DofBounds;
+
+const DT: f64 = 1e-3;
+const G: f64 = 9.80665;
+/// The targets the budgets stay below (issue: 0.3 m/s², 3 °/s).
+const SF_TARGET_M_S2: f64 = 0.3;
+const RATE_TARGET_RAD_S: f64 = 3.0 * std::f64::consts::PI / 180.0;
+
+/// The default config's surge bounds (linear, tilt): the ±2.6 m rail with its pitch.
+fn surge_bounds() -> (DofBounds, DofBounds) {
+    let json: serde_json::Value = serde_json::from_str(crate::test_tables::CONFIG).unwrap();
+    let cfg = crate::config::OnlineConfig::from_json(&json).unwrap();
+    let (lin, tilt) = DofBounds::of_axis(&cfg, crate::config::SURGE);
+    (lin, tilt.unwrap())
+}
+
+fn rail() -> DofLimits {
+    surge_bounds().0.limits
+}
+
+fn tilt() -> DofLimits {
+    surge_bounds().1.limits
+}
+
+/// Park one 2-DOF axis (model tilt: felt force `a + g·sin θ`) from `lin`, `tilt0` through
+/// the saturation; returns (max |felt force|, max |tilt rate|, ticks to neutral or None,
+/// whether the plan keeps the perception budgets: not raised, and tilt-coordinated).
+fn park(lin0: DofState, tilt0: DofState, park_time_s: f64) -> (f64, f64, Option<usize>, bool) {
+    let (lb, tb) = surge_bounds();
+    let mut lp = fit_budget(lin0, &lb.limits, DofKind::Linear, park_time_s);
+    let tp = fit_budget(tilt0, &tb.limits, DofKind::Rotation, park_time_s);
+    lp.coordinate(lin0, &lb.limits, tilt0, &tp, G);
+    let gentle = lp.acc == PARK_ACC_M_S2 && tp.vel == PERCEIVED_RATE_RAD_S;
+    let gentle = gentle && lp.coordination == 1.0;
+    let (mut lin, mut th) = (lin0, tilt0);
+    let (mut felt, mut rate) = (0.0f64, 0.0f64);
+    let n = (park_time_s / DT) as usize;
+    for k in 0..n {
+        let a = lb.saturate(lin, lp.coordinated(lin, th.pos, G), DT).acc;
+        let u = tb.saturate(th, tp.field(th), DT).acc;
+        felt = felt.max((a + G * th.pos.sin()).abs());
+        lin.step(a, DT);
+        th.step(u, DT);
+        rate = rate.max(th.vel.abs());
+        for (s, l) in [(lin, lb.limits), (th, tb.limits)] {
+            assert!(
+                s.pos.abs() <= l.pos_max && s.vel.abs() <= l.vel_max,
+                "{s:?}"
+            );
+        }
+        let neutral = |s: DofState, l: DofLimits| {
+            s.pos.abs() <= 1e-3 * l.pos_max && s.vel.abs() <= 1e-3 * l.vel_max
+        };
+        if neutral(lin, lb.limits) && neutral(th, tb.limits) {
+            return (felt, rate, Some(k + 1), gentle);
+        }
+    }
+    (felt, rate, None, gentle)
+}
+
+#[test]
+fn the_perception_budget_is_kept_when_the_park_time_allows_it() {
+    let s = DofState { pos: 2.0, vel: 0.0 };
+    let p = fit_budget(s, &rail(), DofKind::Linear, 12.0);
+    assert_eq!((p.acc, p.vel), (PARK_ACC_M_S2, 1.5));
+    let t = DofState { pos: 0.1, vel: 0.0 };
+    let p = fit_budget(t, &tilt(), DofKind::Rotation, 12.0);
+    assert_eq!(p.vel, PERCEIVED_RATE_RAD_S);
+    // Too short a park time: the budget grows just enough, never beyond the limits.
+    let p = fit_budget(s, &rail(), DofKind::Linear, 4.0);
+    assert!(p.acc > PARK_ACC_M_S2 && p.acc <= 2.5, "{p:?}");
+    assert!(return_time_s(s, p.acc, p.vel) <= PARK_TIME_SHARE * 4.0 + 1e-9);
+    let far = DofState { pos: 2.6, vel: 1.5 };
+    let p = fit_budget(far, &rail(), DofKind::Linear, 0.5);
+    assert_eq!(
+        (p.acc, p.vel),
+        (2.5, 1.5),
+        "capped at half the acceleration limit"
+    );
+}
+
+#[test]
+fn return_time_matches_a_simulated_field() {
+    for (x, v) in [(2.0, 0.0), (-1.0, 0.8), (0.3, -1.2)] {
+        let s0 = DofState { pos: x, vel: v };
+        let p = ParkPlan {
+            acc: 0.25,
+            vel: 1.5,
+            omega: 1e3, // no linear tail: the estimate covers the √ field and the stop
+            coordination: 0.0,
+        };
+        let mut s = s0;
+        let mut t = 0.0;
+        while (s.pos.abs() > 1e-2 || s.vel.abs() > 1e-2) && t < 100.0 {
+            s.step(p.field(s), DT);
+            t += DT;
+        }
+        let est = return_time_s(s0, 0.25, 1.5);
+        assert!(
+            t <= est * 1.15 + 0.5,
+            "x={x} v={v}: {t} s vs estimate {est} s"
+        );
+    }
+}
+
+#[test]
+fn park_of_a_tilted_and_displaced_axis_is_below_perception_and_reaches_neutral() {
+    // From the end of a manoeuvre: the rail displaced and moving, a small tilt. Where the
+    // plan cannot keep the budgets (the park time needs a larger one, or the rail has no room
+    // to cancel the tilt's gravity component), only the limits and the return hold.
+    let mut strict = 0;
+    let mut cases = Vec::new();
+    for x in [-2.2, -1.1, 0.0, 0.7, 1.6, 2.2] {
+        for v in [-0.8, -0.3, 0.0, 0.4, 0.8] {
+            for (th, w) in [(-2.0, 1.5), (0.0, 0.0), (1.0, -2.0), (2.0, 2.0)] {
+                cases.push((x, v, f64::to_radians(th), f64::to_radians(w)));
+            }
+        }
+    }
+    for (case, &(x, v, th, w)) in cases.iter().enumerate() {
+        let lin = DofState { pos: x, vel: v };
+        let th = DofState { pos: th, vel: w };
+        let (felt, rate, done, gentle) = park(lin, th, 12.0);
+        if gentle {
+            strict += 1;
+            assert!(
+                felt <= SF_TARGET_M_S2,
+                "case {case} {lin:?} {th:?}: felt {felt}"
+            );
+        }
+        assert!(rate <= RATE_TARGET_RAD_S, "case {case}: tilt rate {rate}");
+        assert!(
+            done.is_some(),
+            "case {case} {lin:?} {th:?}: not at neutral in 12 s"
+        );
+    }
+    assert!(
+        strict * 5 >= cases.len() * 2,
+        "a fair share of the end states keep the budgets: {strict} of {}",
+        cases.len()
+    );
+}
+
+#[test]
+fn a_short_park_time_trades_perception_for_reaching_neutral() {
+    let lin = DofState { pos: 2.0, vel: 0.0 };
+    let (felt, _, done, gentle) = park(lin, DofState::default(), 3.0);
+    assert!(!gentle);
+    assert!(done.is_some(), "reaches neutral in the short park time");
+    assert!(felt > SF_TARGET_M_S2 && felt <= 2.5 + 1e-9, "{felt}");
+}
+
+#[test]
+fn the_engage_cap_holds_the_tilt_rate_and_only_brakes_a_faster_one() {
+    let w = PERCEIVED_RATE_RAD_S;
+    let s = DofState { pos: 0.0, vel: 0.0 };
+    assert!((s.next(cap_rate(1e3, s, DT), DT).vel - w).abs() < 1e-12);
+    assert_eq!(cap_rate(0.01, s, DT), 0.01);
+    let fast = DofState {
+        pos: 0.0,
+        vel: 2.0 * w,
+    };
+    assert_eq!(cap_rate(1.0, fast, DT), 0.0, "no faster");
+    assert_eq!(cap_rate(-1.0, fast, DT), -1.0, "braking allowed");
+}
