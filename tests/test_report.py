@@ -37,7 +37,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> report.Report:
         fast_config(),
         [str(csv)],
         out,
-        algorithms=("mpc", "washout"),
+        algorithms=("mpc", "washout", "washout_tuned"),
         omct_frequencies=omct.FREQUENCIES_RAD_S[5:7],
         agreement_stride=50,
         workers=2,
@@ -51,10 +51,13 @@ def test_report_files_and_content(built: report.Report) -> None:
     assert pngs == ["dlc_short-signals.png", "dlc_short-workspace.png", "omct-bode.png"]
     assert text.count("data:image/png;base64,") == 3
     assert (out / "metrics.csv").read_text().startswith("config,drive,algorithm")
-    assert "Explicit vs implicit MPC" in text and "mpc / washout" in text
+    assert "Explicit vs implicit MPC" in text and "mpc / tuned washout" in text
+    # The verdict per axis leads each drive; the full metrics are folded; transitions rows.
+    assert text.count("<th class='l'>next best</th>") == 1 and "<details>" in text
+    assert "Engage and park" in text and "park.sf_max" in text
     rows = {r["algorithm"]: r for r in built.drives[0].rows}
-    assert set(rows) == {"mpc", "washout"}
-    assert rows["mpc"]["violations"] == 0.0
+    assert set(rows) == {"mpc", "washout", "washout_tuned"}
+    assert rows["mpc"]["violations"] == 0.0 and rows["washout_tuned"]["violations"] == 0.0
     assert "max_abs_diff" in built.agreement, built.agreement
     assert float(built.agreement["max_abs_diff"]) <= 1e-9  # type: ignore[arg-type]
 

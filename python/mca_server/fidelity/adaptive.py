@@ -5,7 +5,7 @@ the vehicle's rate about the tilt axis ``ω_veh`` (model sign: positive tilt giv
 specific force on that axis):
 
     ẍ_s = P1 γ − K1 ẋ_s − K2 x_s                         (linear channel)
-    θ̇_s = Lim(P2 γ) + P3 ω_veh                           (tilt channel, Lim = tilt-rate limit)
+    θ̇_s = Lim(P2 (γ − g θ_s)) + P3 ω_veh                 (tilt channel, Lim = tilt-rate limit)
     f_s = ẍ_s + g θ_s                                     (simulator specific force)
     J   = ½[(γ − f_s)² + W1(ω_veh − θ̇_s)² + ρ(W2 ẋ² + W3 x² + W4 θ̇² + W5 θ²)
           + W6(P1 − P10)² + W7(P2 − P20)² + W8(P3 − P30)²]
@@ -13,11 +13,20 @@ specific force on that axis):
 
 The seed writes the first term as ``(γ − ẍ_s)²``; we use the full specific force ``f_s``
 (tilt included), as in Telban, Wu & Cardullo (NASA/CR-2000-209863), otherwise the tilt
-channel would not be asked to render anything. The gradient is computed exactly for the
-instantaneous cost with the parameter sensitivities of the filter states (``∂x/∂P1`` from
-``s̈ = γ − K1 ṡ − K2 s``, ``∂θ/∂P2 = ∫ γ Lim'``, ``∂θ/∂P3 = ∫ ω_veh``), integrated with the
-filter. Parameters are projected onto ``[0, 3 Pi0]`` (a standard safeguard of gradient
-adaptation; eq. 2 has none and can drift). Heave uses the linear channel alone; yaw the
+channel would not be asked to render anything. **Tilt channel:** eq. (2) writes
+``θ̇_s = Lim(P2 γ) + P3 ω_veh``, an integrator of the input: a sustained manoeuvre tilts the
+platform to its limit, and when γ returns to 0 the tilt rate demand is 0, so the tilt stays
+where it is and presents ``g·sin θ`` for the rest of the drive (on a 90 s city drive: tilts
+of ~10° and false cues of 1.5–2.6 m/s² over the last 30 s; nothing in eq. 2 returns θ, the
+``W5 θ²`` term only steers P2). We integrate the part of γ the tilt does not render yet,
+``γ − g θ_s``: the same steady tilt for a sustained γ (θ → γ/g), a first-order return with
+the bandwidth ``P2·g`` when γ goes, and the same adaptation law (sensitivities below).
+The gradient is computed exactly for the instantaneous cost with the parameter
+sensitivities of the filter states (``∂x/∂P1`` from ``s̈ = γ − K1 ṡ − K2 s``,
+``∂θ/∂P2 = ∫ Lim'·(u − P2 g ∂θ/∂P2)`` with ``u = γ − g θ``,
+``∂θ/∂P3 = ∫ (ω_veh − Lim'·P2 g ∂θ/∂P3)``), integrated with the filter. Parameters are
+projected onto ``[0, 3 Pi0]`` (a standard safeguard of gradient adaptation; eq. 2 has none
+and can drift). Heave uses the linear channel alone; yaw the
 rate channel ``ψ̇_s = P3 r`` with a washout ``−K_ψ ψ_s`` and the same adaptation of P3.
 
 Realisation: the filter's accelerations (linear ``ẍ_s``; tilt ``(θ̇_s − θ̇)/dt``, i.e. the
@@ -105,7 +114,8 @@ class _Axis:
         lim_d = 0.0
         if self.tilt is not None:
             lim = self.tilt.vel_max
-            raw = self.p2 * gamma
+            u = gamma - self.g * self.th
+            raw = self.p2 * u
             lim_d = 1.0 if abs(raw) < lim else 0.0
             om_cmd = min(max(raw, -lim), lim) + self.p3 * w_veh
         e = gamma - (a_cmd + self.g * self.th)
@@ -115,16 +125,18 @@ class _Axis:
         self.p1 = _proj(self.p1 - p.g1 * dj1 * dt, p.p10)
         if self.tilt is not None:
             de = w_veh - om_cmd
-            dj2 = -e * self.g * self.sig2 - p.w1 * de * gamma * lim_d
-            dj2 += p.rho * (p.w4 * om_cmd * gamma * lim_d + p.w5 * self.th * self.sig2)
+            dom2 = lim_d * (u - self.p2 * self.g * self.sig2)  # ∂θ̇/∂P2
+            dom3 = w_veh - lim_d * self.p2 * self.g * self.sig3  # ∂θ̇/∂P3
+            dj2 = -e * self.g * self.sig2 - p.w1 * de * dom2
+            dj2 += p.rho * (p.w4 * om_cmd * dom2 + p.w5 * self.th * self.sig2)
             dj2 += p.w7 * (self.p2 - p.p20)
-            dj3 = -e * self.g * self.sig3 - p.w1 * de * w_veh
-            dj3 += p.rho * (p.w4 * om_cmd * w_veh + p.w5 * self.th * self.sig3)
+            dj3 = -e * self.g * self.sig3 - p.w1 * de * dom3
+            dj3 += p.rho * (p.w4 * om_cmd * dom3 + p.w5 * self.th * self.sig3)
             dj3 += p.w8 * (self.p3 - p.p30)
             self.p2 = _proj(self.p2 - p.g2 * dj2 * dt, p.p20)
             self.p3 = _proj(self.p3 - p.g3 * dj3 * dt, p.p30)
-            self.sig2 += gamma * lim_d * dt
-            self.sig3 += w_veh * dt
+            self.sig2 += dom2 * dt
+            self.sig3 += dom3 * dt
         self.s1 += self.s1d * dt
         self.s1d += s1dd * dt
         a_lin, _ = self.lin.saturate(self.x, self.v, a_cmd, dt)

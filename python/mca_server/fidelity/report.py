@@ -31,14 +31,15 @@ from numpy.typing import NDArray
 
 from mca_server.config import Config
 from mca_server.drives import library
-from mca_server.fidelity import actuators_plot, evaluate, metrics, omct
+from mca_server.fidelity import actuators_plot, evaluate, metrics, omct, report_tables
 
 FloatArray = NDArray[np.float64]
 G_M_S2 = 9.80665
 OMCT_VERSION = 1
 OMCT_ALGORITHMS = ("mpc", "washout")
 COLORS = {"vehicle": "black", "mpc": "tab:blue", "washout": "tab:orange",
-          "adaptive": "tab:green", "implicit": "tab:red", "optimal": "tab:purple"}  # fmt: skip
+          "washout_tuned": "tab:brown", "adaptive": "tab:green", "implicit": "tab:red",
+          "optimal": "tab:purple"}  # fmt: skip
 MAX_PLOT_POINTS = 4000
 
 
@@ -356,31 +357,6 @@ window.addEventListener('load', function () {
 });
 """
 
-_DRIVE_METRICS = (
-    ("summary", ("rmse_sf", "rmse_sf_perceived", "violations", "duration_s")),
-    ("surge", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "pos_use",
-               "vel_use", "tilt_use", "tilt_rate_use", "bound_pos", "bound_vel", "bound_acc",
-               "bound_tilt", "bound_tilt_rate", "bound_tilt_acc")),
-    ("sway", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "pos_use", "vel_use",
-              "tilt_use", "tilt_rate_use", "bound_pos", "bound_vel", "bound_acc", "bound_tilt",
-              "bound_tilt_rate", "bound_tilt_acc")),
-    ("surge", tuple(f"core_bound_{b}" for b in metrics.BOUND_NAMES[1:])
-              + tuple(f"core_tilt_bound_{b}" for b in metrics.BOUND_NAMES[1:])),
-    ("sway", tuple(f"core_bound_{b}" for b in metrics.BOUND_NAMES[1:])
-             + tuple(f"core_tilt_bound_{b}" for b in metrics.BOUND_NAMES[1:])),
-    ("heave", ("rmse", "rmse_perceived", "corr", "pos_use", "vel_use")),
-    ("yaw", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "tilt_use",
-             "tilt_rate_use")),
-)  # fmt: skip
-
-
-def _fmt(v: object) -> str:
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "–"
-        return f"{v:.4g}"
-    return html.escape(str(v))
-
 
 def _img(name: str, data: bytes) -> str:
     b64 = base64.b64encode(data).decode("ascii")
@@ -399,7 +375,13 @@ def _html(cfg: Config, rep: Report, pngs: dict[str, bytes]) -> str:
         "τs=0.66 s); false cue = perceived sim and vehicle of opposite sign, both above "
         "0.15 m/s². Raw numbers: <code>metrics.csv</code>, <code>omct.json</code>.</p>",
         "<h2>Summary</h2>",
-        _summary_table(rep),
+        report_tables.summary_table([(d.label, d.rows) for d in rep.drives]),
+        "<h2>Engage and park</h2><p>Supervised run of each core algorithm: engage into the "
+        "drive's first sample, the drive, then a stale-input park (targets 0.3 m/s², 3 °/s; "
+        "<code>park.sf_start</code> is the felt force the tilt holds when the park starts). "
+        "<code>return_overshoot</code>: the rail's largest swing past neutral the drive did "
+        "not ask for, as a share of the excursion before it (target 0.1).</p>",
+        report_tables.transitions_table([(d.label, d.rows) for d in rep.drives]),
     ]
     if rep.agreement:
         parts.append("<h2>Explicit vs implicit MPC</h2>")
@@ -424,7 +406,7 @@ def _html(cfg: Config, rep: Report, pngs: dict[str, bytes]) -> str:
     for d in rep.drives:
         slug = _slug(d.label)
         parts.append(f"<h2>Drive: {html.escape(d.label)}</h2>")
-        parts.append(_drive_table(d))
+        parts.append(report_tables.drive_table(d.rows))
         for name in ("signals", "workspace", "actuators"):
             key = f"{slug}-{name}.png"
             if key in pngs:
@@ -440,48 +422,3 @@ def _html(cfg: Config, rep: Report, pngs: dict[str, bytes]) -> str:
         parts.append(_img("omct-bode.png", pngs["omct-bode.png"]))
     parts.append("</body></html>")
     return "\n".join(parts)
-
-
-def _summary_table(rep: Report) -> str:
-    algs: list[str] = []
-    for d in rep.drives:
-        for r in d.rows:
-            if r["algorithm"] not in algs:
-                algs.append(str(r["algorithm"]))
-    head = "".join(f"<th>{html.escape(a)} rmse_sf</th>" for a in algs)
-    out = [f"<table><tr><th class='l'>drive</th>{head}<th>mpc / washout</th>"
-           "<th>violations (all algorithms)</th></tr>"]  # fmt: skip
-    for d in rep.drives:
-        by = {str(r["algorithm"]): r for r in d.rows}
-        cells = "".join(f"<td>{_fmt(by[a].get('rmse_sf')) if a in by else ''}</td>" for a in algs)
-        ratio = ""
-        if "mpc" in by and "washout" in by:
-            q = evaluate.num(by["mpc"], "rmse_sf") / max(
-                evaluate.num(by["washout"], "rmse_sf"), 1e-12
-            )
-            ratio = f"<span class='{'good' if q <= 0.6 else 'bad'}'>{q:.3f}</span>"
-        viol = ", ".join(f"{a} {int(evaluate.num(by[a], 'violations'))}" for a in algs if a in by)
-        out.append(f"<tr><td class='l'>{html.escape(d.label)}</td>{cells}<td>{ratio}</td>"
-                   f"<td>{viol}</td></tr>")  # fmt: skip
-    out.append("</table>")
-    return "\n".join(out)
-
-
-def _drive_table(d: DriveResult) -> str:
-    algs = [str(r["algorithm"]) for r in d.rows]
-    out = ["<table><tr><th class='l'>metric</th>"
-           + "".join(f"<th>{html.escape(a)}</th>" for a in algs) + "</tr>"]  # fmt: skip
-    for group, keys in _DRIVE_METRICS:
-        for k in keys:
-            key = k if group == "summary" else f"{group}.{k}"
-            cells = "".join(f"<td>{_fmt(r.get(key, ''))}</td>" for r in d.rows)
-            out.append(f"<tr><td class='l'>{html.escape(key)}</td>{cells}</tr>")
-    for key in _HEXAPOD_METRICS if "stroke_used" in d.rows[0] else ():
-        cells = "".join(f"<td>{_fmt(r.get(key, ''))}</td>" for r in d.rows)
-        out.append(f"<tr><td class='l'>actuators.{key}</td>{cells}</tr>")
-    out.append("</table>")
-    return "\n".join(out)
-
-
-#: A hexapod's actuator figures in the drive table (``actuators_plot.summary``).
-_HEXAPOD_METRICS = ("length_min_m", "length_max_m", "rate_max_m_s", "stroke_used", "speed_used")

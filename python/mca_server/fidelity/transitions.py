@@ -1,14 +1,17 @@
 """Transitions and returns a driver could feel: the engage, the stale-input park at a drive's
 end, and the swing of the platform past neutral after a manoeuvre.
 
-``transition_metrics`` runs a core algorithm **supervised** on the drive: engage at the first
-tick, cue the drive, then no more input (the core parks after ``supervisor.stale_timeout_s``)
-until Idle. Figures (specific force per axis: surge ``fx``, sway ``fy``, heave ``fz - g``):
+``transition_metrics`` runs a core algorithm **supervised** on the drive with its first
+sample held for ``engage_time_s + 1 s`` before it: engage at the first tick (into the
+drive's initial state), cue the drive, then no more input (the core parks after
+``supervisor.stale_timeout_s``) until Idle. Figures (specific force per axis: surge ``fx``,
+sway ``fy``, heave ``fz - g``):
 
 ``engage.sf_dev``         max |f_sim - ramp * f_vehicle| while Engaging (m/s^2)
 ``engage.tilt_rate_deg_s`` max |roll rate|, |pitch rate| while Engaging
-``park.sf_start``         max |f_sim| on the first Parking tick (the tilt's part of the cue
-                          the park starts from; the deviation cannot start below it)
+``park.sf_start``         max |g sin(tilt)| of surge and sway on the first Parking tick: the
+                          part of the felt force the tilt holds when the park starts, which
+                          no rail motion can take away at once (the deviation starts there)
 ``park.sf_max``           max |f_sim| while Parking (neutral: f = 0)
 ``park.tilt_rate_deg_s``  max |roll rate|, |pitch rate| while Parking
 ``park.time_s``           time in Parking; ``park.neutral`` 1 if it ended at neutral
@@ -49,6 +52,10 @@ def _run_supervised(
     from mca_server.online.cue import TICK_RATE_HZ, check_vehicle, table_for
 
     rows = check_vehicle(vehicle)
+    lead_s = cfg.supervisor.engage_time_s + 1.0
+    lead = np.repeat(rows[:1], int(lead_s * TICK_RATE_HZ), axis=0)
+    lead[:, 0] = rows[0, 0] - lead_s + np.arange(len(lead)) / TICK_RATE_HZ
+    rows = np.concatenate([lead, rows])
     c = _core.Cueing(str(table_for(cfg)), algorithm, TICK_RATE_HZ, True)
     c.request("engage")
     dt = 1.0 / TICK_RATE_HZ
@@ -88,7 +95,8 @@ def transition_metrics(cfg: Config, vehicle: FloatArray, algorithm: str) -> dict
         out["engage.tilt_rate_deg_s"] = math.degrees(float(tilt_rate[eng].max()))
     park = np.flatnonzero(st == "parking")
     if len(park):
-        out["park.sf_start"] = float(np.abs(f_sim[park[0]]).max())
+        tilt = sim[park[0], [_C["roll"], _C["pitch"]]]
+        out["park.sf_start"] = float(np.abs(g * np.sin(tilt)).max())
         out["park.sf_max"] = float(np.abs(f_sim[park]).max())
         out["park.tilt_rate_deg_s"] = math.degrees(float(tilt_rate[park].max()))
         out["park.time_s"] = len(park) * float(np.median(np.diff(sim[:, 0])))
