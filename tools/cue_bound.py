@@ -1,12 +1,14 @@
-"""How far each built-in drive is from the best cueing the platform allows.
+"""How far each drive is from the best cueing the platform allows.
 
-    python tools/cue_bound.py [DRIVE ...] [--config C.toml]
+    python tools/cue_bound.py [DRIVE|@SET ...] [--config C.toml]
 
-For every drive: the specific-force RMSE (``rmse_sf``) of the explicit MPC and of the
-classical washout (``mca_server.fidelity.evaluate``), and the lower bound of
+For every drive (default: the built-in ones; ``@test`` is the library's test set): the
+specific-force RMSE (``rmse_sf``) of the explicit MPC, of the Table 1 washout and of the
+tuned washout (``mca_server.fidelity.evaluate``), and the lower bound of
 ``mca_server.fidelity.bound`` (no algorithm keeping the platform's limits can track better,
-even knowing the whole drive in advance), then the ratios MPC/washout and bound/washout. A
-ratio target below the bound/washout ratio is out of reach for any algorithm on that platform.
+even knowing the whole drive in advance), then the ratios MPC/tuned washout and bound/tuned
+washout. A ratio target below the bound/tuned ratio is out of reach for any algorithm on
+that platform (``0.9x`` says whether the 0.9 target is).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 import argparse
 
 from mca_server import config
-from mca_server.drives import scenarios
+from mca_server.drives import library, scenarios
 from mca_server.fidelity.evaluate import add_bounds, make_jobs, run_jobs
 
 
@@ -24,17 +26,20 @@ def main() -> int:
     ap.add_argument("--config", help="config TOML (default: the built-in default)")
     args = ap.parse_args()
     cfg = config.load(args.config) if args.config else config.default()
-    drives = [(name, scenarios.drive(name)) for name in args.drives]
-    jobs = make_jobs([("config", cfg)], drives, ["mpc", "washout"])
+    drives = library.expand(args.drives)
+    jobs = make_jobs([("config", cfg)], drives, ["mpc", "washout", "washout_tuned"])
     rows = run_jobs(jobs)
     add_bounds(rows, jobs)
     rmse = {(str(r["drive"]), str(r["algorithm"])): float(str(r["rmse_sf"])) for r in rows}
     bound = {str(r["drive"]): float(str(r["rmse_sf_bound"])) for r in rows}
-    print(f"{'drive':20s} {'mpc':>7s} {'washout':>8s} {'bound':>7s} {'mpc/wo':>7s} "
-          f"{'bound/wo':>8s}")  # fmt: skip
+    print(f"{'drive':20s} {'mpc':>7s} {'washout':>8s} {'tuned':>7s} {'bound':>7s} "
+          f"{'mpc/tuned':>9s} {'bound/tuned':>11s} {'0.9x':>5s}")  # fmt: skip
     for name, _ in drives:
         mpc, wo, b = rmse[(name, "mpc")], rmse[(name, "washout")], bound[name]
-        print(f"{name:20s} {mpc:7.3f} {wo:8.3f} {b:7.3f} {mpc / wo:7.3f} {b / wo:8.3f}")
+        tu = rmse[(name, "washout_tuned")]
+        reach = "yes" if b / tu < 0.9 else "no"
+        print(f"{name:20s} {mpc:7.3f} {wo:8.3f} {tu:7.3f} {b:7.3f} {mpc / tu:9.3f} "
+              f"{b / tu:11.3f} {reach:>5s}")  # fmt: skip
     return 0
 
 
