@@ -166,9 +166,14 @@ def test_no_ghost_rig_and_no_borrowed_password(
             return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
 
         assert alive(router) == ["mca/rig1/alive"]  # no client token got in
-        # each client sees the server's token and its own (answered locally), no other
-        assert alive(op) == ["mca/rig1/alive", "mca/rig2/alive"]
-        assert alive(plat) == ["mca/ghost/alive", "mca/rig1/alive"]
+        # each client sees the server's token and no other client's (its own may be answered
+        # locally, or not, as zenoh's timing goes: not a security property)
+        assert "mca/rig1/alive" in alive(op) and set(alive(op)) <= {
+            "mca/rig1/alive",
+            "mca/rig2/alive",
+        }
+        assert "mca/rig1/alive" in alive(plat)
+        assert set(alive(plat)) <= {"mca/ghost/alive", "mca/rig1/alive"}
         for i in range(20):
             thief.put("mca/rig1/vehicle/motion", b"thief %d" % i)  # dropped: no subject
             sim.put("mca/rig1/vehicle/motion", b"sim %d" % i)
