@@ -197,6 +197,15 @@ class Recorder:
         )
         self.stats.messages[topic] += 1
 
+    def _write_item(self, item: Any) -> None:
+        """Write one queued item: a message (``put``) or a batch of one topic (``put_many``)."""
+        topic, t_ns, data, pub_ns = item
+        if isinstance(data, bytes):
+            self._write(topic, t_ns, data, pub_ns)
+        else:
+            for t, d, p in zip(t_ns, data, pub_ns, strict=True):
+                self._write(topic, t, d, p)
+
     def _run(self) -> None:
         next_flush = time.monotonic() + self.flush_interval_s
         try:
@@ -209,12 +218,7 @@ class Recorder:
                 if item is _STOP:
                     break
                 if item is not None:
-                    topic, t_ns, data, pub_ns = item
-                    if isinstance(data, bytes):
-                        self._write(topic, t_ns, data, pub_ns)
-                    else:
-                        for t, d, p in zip(t_ns, data, pub_ns, strict=True):
-                            self._write(topic, t, d, p)
+                    self._write_item(item)
                 if time.monotonic() >= next_flush:
                     self._writer.flush()  # type: ignore[no-untyped-call]
                     self._spill_chunk_indexes()
@@ -228,12 +232,7 @@ class Recorder:
                     break
                 if item is _STOP:
                     continue
-                topic, t_ns, data, pub_ns = item
-                if isinstance(data, bytes):
-                    self._write(topic, t_ns, data, pub_ns)
-                else:
-                    for t, d, p in zip(t_ns, data, pub_ns, strict=True):
-                        self._write(topic, t, d, p)
+                self._write_item(item)
             self._restore_chunk_indexes()
             self._writer.finish()  # type: ignore[no-untyped-call]
         except BaseException as exc:  # reported by close()
