@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from mca_server.config import Config
 from mca_server.errors import BuildError
+from mca_server.table.axis import MpQpArrays
 
 F64 = NDArray[np.float64]
 
@@ -26,17 +27,9 @@ TILT_SIGN = {"surge": -1.0, "sway": 1.0}
 
 
 @dataclass
-class MpQp:
+class MpQp(MpQpArrays):
     """A multi-parametric QP in the standard form (see module docstring)."""
 
-    H: F64
-    F: F64
-    f: F64
-    A: F64
-    b: F64
-    S: F64
-    theta_min: F64
-    theta_max: F64
     parameter_names: list[str]
     input_names: list[str]
     n_u: int
@@ -51,18 +44,6 @@ class MpQp:
     horizon: int = 0
     control_horizon: int = 0
     input_scale: F64 = field(default_factory=lambda: np.zeros(0))  # |u_i| limits
-
-    @property
-    def n_theta(self) -> int:
-        return int(self.theta_min.shape[0])
-
-    @property
-    def n_z(self) -> int:
-        return int(self.H.shape[0])
-
-    @property
-    def n_constraints(self) -> int:
-        return int(self.A.shape[0])
 
 
 class _Affine:

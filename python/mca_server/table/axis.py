@@ -61,7 +61,35 @@ def dot_rows(rows: F64, theta: F64) -> F64:
 
 
 @dataclass
-class AxisTable:
+class MpQpArrays:
+    """The parametric QP ``min ½zᵀHz + (Fθ+f)ᵀz s.t. Az ≤ b + Sθ`` over the box
+    ``theta_min ≤ θ ≤ theta_max``: the problem the offline build solves (``MpQp``) and that
+    every table axis stores with its solution (``AxisTable``)."""
+
+    H: F64
+    F: F64
+    f: F64
+    A: F64
+    b: F64
+    S: F64
+    theta_min: F64
+    theta_max: F64
+
+    @property
+    def n_theta(self) -> int:
+        return int(self.theta_min.shape[0])
+
+    @property
+    def n_z(self) -> int:
+        return int(self.H.shape[0])
+
+    @property
+    def n_constraints(self) -> int:
+        return int(self.A.shape[0])
+
+
+@dataclass
+class AxisTable(MpQpArrays):
     """One axis of a region table. See docs/table-format.md for every field."""
 
     name: str
@@ -74,14 +102,6 @@ class AxisTable:
     control_horizon: int
     parameter_names: list[str]
     input_names: list[str]
-    H: F64
-    F: F64
-    f: F64
-    A: F64
-    b: F64
-    S: F64
-    theta_min: F64
-    theta_max: F64
     region_facet_offsets: U32
     facets: F64
     laws: F64
@@ -97,16 +117,8 @@ class AxisTable:
     extra: dict[str, Any] = field(default_factory=dict)  # tree_depth, max_tests, stats
 
     @property
-    def n_theta(self) -> int:
-        return int(self.theta_min.shape[0])
-
-    @property
     def n_u(self) -> int:
         return len(self.input_names)
-
-    @property
-    def n_z(self) -> int:
-        return int(self.H.shape[0])
 
     @property
     def n_regions(self) -> int:
