@@ -4,7 +4,10 @@
 //! and counted.
 
 mod common;
+/// The arbitrary events and the loop that plays them (shared with the unit tests).
+mod cueing_events;
 
+use cueing_events::{event, Event};
 use mca_core::cueing::{Algorithm, Cueing};
 use mca_core::sample::{InputVerdict, PlatformCommand, RejectReason, VehicleSample};
 use mca_core::supervisor::{ControlRequest, SupervisorState};
@@ -14,86 +17,12 @@ use proptest::prelude::*;
 /// The built table, loaded once for all cases.
 static TABLE: std::sync::LazyLock<Table> = std::sync::LazyLock::new(common::mpc_table);
 
-#[derive(Clone, Debug)]
-enum Event {
-    Sample([f64; 6]),
-    Request(ControlRequest),
-    Ticks(usize),
-}
-
-fn value() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        6 => -12.0f64..12.0,
-        2 => -30.0f64..30.0,
-        1 => -1e9f64..1e9,
-        1 => Just(f64::NAN),
-        1 => Just(f64::INFINITY),
-        1 => Just(f64::NEG_INFINITY),
-        1 => Just(f64::MAX),
-    ]
-}
-
-fn event() -> impl Strategy<Value = Event> {
-    prop_oneof![
-        8 => proptest::array::uniform6(value()).prop_map(Event::Sample),
-        // A step: a bounded sustained specific force / rate on every axis.
-        3 => (-9.0f64..9.0, -9.0f64..9.0, -3.0f64..3.0, -1.0f64..1.0)
-            .prop_map(|(x, y, z, r)| Event::Sample([x, y, 9.81 + z, 0.0, 0.0, r])),
-        2 => prop_oneof![
-            Just(ControlRequest::Engage),
-            Just(ControlRequest::Park),
-            Just(ControlRequest::EStop),
-            Just(ControlRequest::Reset),
-        ].prop_map(Event::Request),
-        4 => (1usize..3000).prop_map(Event::Ticks),
-    ]
-}
-
-/// Run the events; a sample is followed by 1..20 ticks at 1 kHz. Returns the number of
-/// non-finite samples pushed.
-fn run(cue: &mut Cueing, events: &[Event]) -> Result<u64, TestCaseError> {
-    let limits = *cue.limits();
-    let dt = cue.tick_dt_s();
-    let mut out = PlatformCommand::default();
-    let mut prev: Option<[f64; 19]> = None;
-    let (mut seq, mut nonfinite, mut states) = (0u64, 0u64, [false; 5]);
-    for ev in events {
-        let ticks = match ev {
-            Event::Sample(v) => {
-                seq += 1;
-                let s = VehicleSample {
-                    seq,
-                    t_s: seq as f64 * 1e-3,
-                    specific_force_m_s2: [v[0], v[1], v[2]],
-                    angular_rate_rad_s: [v[3], v[4], v[5]],
-                };
-                let verdict = cue.push_input(&s);
-                if v.iter().any(|x| !x.is_finite()) {
-                    nonfinite += 1;
-                    prop_assert_eq!(verdict, InputVerdict::Rejected(RejectReason::NonFinite));
-                }
-                1 + (seq as usize % 20)
-            }
-            Event::Request(r) => {
-                let _ = cue.request(*r); // invalid ones are errors, state unchanged
-                1
-            }
-            Event::Ticks(n) => *n,
-        };
-        for _ in 0..ticks {
-            let info = cue.tick(&mut out);
-            states[info.state as usize] = true;
-            if let Err(e) = common::check_row(&out.row, prev.as_ref(), &limits, dt) {
-                return Err(TestCaseError::fail(format!(
-                    "tick {} in {:?}: {e}",
-                    info.tick, info.state
-                )));
-            }
-            prev = Some(out.row);
-        }
-    }
-    prop_assert_eq!(cue.counters().rejected_nonfinite, nonfinite);
-    Ok(nonfinite)
+/// Play the events, checking every command with this test's own limit check.
+fn run(cue: &mut Cueing, events: &[Event]) -> Result<(), TestCaseError> {
+    let (limits, dt) = (*cue.limits(), cue.tick_dt_s());
+    cueing_events::play(cue, events, |out, prev| {
+        common::check_row(&out.row, prev.map(|p| &p.row), &limits, dt)
+    })
 }
 
 proptest! {

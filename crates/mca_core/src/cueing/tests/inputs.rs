@@ -1,39 +1,8 @@
 //! Inputs: rejected samples hold the reference, the command stays within the limits for
 //! any input sequence (property), same inputs give the same rows, `warm` changes nothing.
 
+use super::events::{event, play};
 use super::*;
-
-#[derive(Clone, Debug)]
-enum Event {
-    Sample([f64; 4]),
-    Request(ControlRequest),
-    Ticks(usize),
-}
-
-fn value() -> impl Strategy<Value = f64> {
-    prop_oneof![
-        6 => -12.0f64..12.0,
-        1 => -1e12f64..1e12,
-        1 => Just(f64::NAN),
-        1 => Just(f64::INFINITY),
-        1 => Just(f64::NEG_INFINITY),
-    ]
-}
-
-fn event() -> impl Strategy<Value = Event> {
-    prop_oneof![
-        6 => proptest::array::uniform4(value()).prop_map(Event::Sample),
-        3 => (-9.0f64..9.0, -9.0f64..9.0, -3.0f64..3.0, -1.0f64..1.0)
-            .prop_map(|(x, y, z, r)| Event::Sample([x, y, 9.81 + z, r])),
-        2 => prop_oneof![
-            Just(ControlRequest::Engage),
-            Just(ControlRequest::Park),
-            Just(ControlRequest::EStop),
-            Just(ControlRequest::Reset),
-        ].prop_map(Event::Request),
-        4 => (1usize..3000).prop_map(Event::Ticks),
-    ]
-}
 
 proptest! {
     #![proptest_config(ProptestConfig {
@@ -53,35 +22,7 @@ proptest! {
         let mut c = mpc(supervised);
         let _ = c.request(ControlRequest::Engage);
         let limits = *c.limits();
-        let mut out = PlatformCommand::default();
-        let mut prev: Option<PlatformCommand> = None;
-        let (mut seq, mut nonfinite) = (0, 0);
-        for ev in &events {
-            let n = match ev {
-                Event::Sample(v) => {
-                    seq += 1;
-                    let verdict = c.push_input(&sample(seq, [v[0], v[1], v[2]], v[3]));
-                    if v.iter().any(|x| !x.is_finite()) {
-                        nonfinite += 1;
-                        prop_assert_eq!(verdict, InputVerdict::Rejected(RejectReason::NonFinite));
-                    }
-                    1 + (seq as usize % 25)
-                }
-                Event::Request(r) => {
-                    let _ = c.request(*r);
-                    1
-                }
-                Event::Ticks(n) => *n,
-            };
-            for _ in 0..n {
-                let info = c.tick(&mut out);
-                if let Err(e) = out.check_limits(prev.as_ref(), &limits, DT) {
-                    return Err(TestCaseError::fail(format!("tick {} {:?}: {e}", info.tick, info.state)));
-                }
-                prev = Some(out);
-            }
-        }
-        prop_assert_eq!(c.counters().rejected_nonfinite, nonfinite);
+        play(&mut c, &events, |out, prev| out.check_limits(prev, &limits, DT))?;
     }
 }
 

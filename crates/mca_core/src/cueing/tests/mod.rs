@@ -88,6 +88,11 @@ fn drive(n: u64) -> Vec<VehicleSample> {
 #[path = "../../../tests/alloc_counter/mod.rs"]
 mod alloc_count;
 
+/// The arbitrary events of the limits property and the loop that plays them (shared with the
+/// integration test `cueing_limits`).
+#[path = "../../../tests/cueing_events/mod.rs"]
+mod events;
+
 /// Inputs: rejection, determinism, the command within limits, the warm-up.
 mod inputs;
 /// The supervisor's cycle, offline drives, config errors, no allocation per tick.
