@@ -4,7 +4,7 @@
 //! `drive`.
 
 use crate::config::{DofLimits, OnlineConfig, HEAVE, SURGE, SWAY, YAW};
-use crate::table::{AxisTable, ModelDofs, Table, Tilt, Tracked};
+use crate::table::{AxisMpc, AxisTable, ModelDofs, Table, Tilt, Tracked};
 
 /// The resolved default config (written by `tools/regen_golden.py`).
 pub(crate) const CONFIG: &str = include_str!("../tests/data/default_config.json");
@@ -67,11 +67,13 @@ fn synth_axis(name: &str, lo: &[f64], hi: &[f64], law: &[f64]) -> AxisTable {
             "sway" => 1.0,
             _ => 0.0,
         },
-        sample_time_s: 0.1,
-        horizon: 5,
-        control_horizon: 2,
-        parameter_names: (0..n).map(|i| format!("p{i}")).collect(),
-        input_names: (0..n_u).map(|i| format!("u{i}")).collect(),
+        mpc: AxisMpc {
+            sample_time_s: 0.1,
+            horizon: 5,
+            control_horizon: 2,
+            parameter_names: (0..n).map(|i| format!("p{i}")).collect(),
+            input_names: (0..n_u).map(|i| format!("u{i}")).collect(),
+        },
         n_theta: n,
         n_u,
         n_z: n_u,

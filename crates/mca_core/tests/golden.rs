@@ -103,8 +103,8 @@ fn heave_small_law_equals_the_exact_qp_solution() {
         (ax.model.name(), ax.tracked.name()),
         ("1dof", "specific_force")
     );
-    assert_eq!((ax.horizon, ax.control_horizon), (3, 1)); // small.toml
-    assert_eq!(ax.parameter_names, ["pos_m", "vel_m_s", "ref_m_s2"]);
+    assert_eq!((ax.mpc.horizon, ax.mpc.control_horizon), (3, 1)); // small.toml
+    assert_eq!(ax.mpc.parameter_names, ["pos_m", "vel_m_s", "ref_m_s2"]);
     assert_eq!((ax.n_theta, ax.n_u, ax.n_z), (3, 1, 1));
     assert_eq!(
         (ax.theta_min.as_slice(), ax.theta_max.as_slice()),

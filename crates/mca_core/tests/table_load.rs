@@ -67,10 +67,10 @@ fn round_trip_keeps_every_field_and_array() {
         assert_eq!(ax.model.name(), src.model);
         assert_eq!(ax.tilt.map(|t| t.name()), src.tilt.as_deref());
         assert_eq!(ax.tilt_sign, src.tilt_sign);
-        assert_eq!(ax.sample_time_s, src.sample_time_s);
-        assert_eq!((ax.horizon, ax.control_horizon), (5, 2));
-        assert_eq!(ax.parameter_names, src.parameter_names);
-        assert_eq!(ax.input_names, src.input_names);
+        assert_eq!(ax.mpc.sample_time_s, src.mpc.sample_time_s);
+        assert_eq!((ax.mpc.horizon, ax.mpc.control_horizon), (5, 2));
+        assert_eq!(ax.mpc.parameter_names, src.mpc.parameter_names);
+        assert_eq!(ax.mpc.input_names, src.mpc.input_names);
         assert_eq!(
             (ax.n_theta, ax.n_u, ax.n_z),
             (src.n_theta(), src.n_u(), src.n_z)
@@ -114,7 +114,7 @@ fn floats_round_trip_bit_exactly_in_arrays_and_metadata() {
     s.laws[0] = 0.1 + 0.2; // not representable in short decimal
     s.laws[1] = -0.0;
     s.laws[2] = f64::MIN_POSITIVE / 4.0; // subnormal
-    s.sample_time_s = 0.1 + 0.2;
+    s.mpc.sample_time_s = 0.1 + 0.2;
     let mut p = parts(&[s], json!({"x": 0.1 + 0.2, "tiny": 5e-324}));
     p.minor = 7; // a newer minor is accepted (additive only)
     let t = Table::from_bytes(&assemble(&p)).expect("valid file");
@@ -125,7 +125,7 @@ fn floats_round_trip_bit_exactly_in_arrays_and_metadata() {
         ax.region_law(0)[2].to_bits(),
         (f64::MIN_POSITIVE / 4.0).to_bits()
     );
-    assert_eq!(ax.sample_time_s.to_bits(), (0.1f64 + 0.2).to_bits());
+    assert_eq!(ax.mpc.sample_time_s.to_bits(), (0.1f64 + 0.2).to_bits());
     assert_eq!(
         t.config["x"].as_f64().map(f64::to_bits),
         Some((0.1f64 + 0.2).to_bits())

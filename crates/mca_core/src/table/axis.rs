@@ -6,7 +6,7 @@ use std::sync::Arc;
 use serde_json::Value;
 
 use super::arrays::ArrayReader;
-use super::meta::AxisMeta;
+use super::meta::{AxisMeta, AxisMpc};
 use crate::index::{self, Candidate};
 use crate::CoreError;
 
@@ -110,16 +110,8 @@ pub struct AxisTable {
     pub tilt: Option<Tilt>,
     /// Platform tilt angle = `tilt_sign` × model tilt.
     pub tilt_sign: f64,
-    /// MPC sampling time T (s).
-    pub sample_time_s: f64,
-    /// Prediction horizon N.
-    pub horizon: u32,
-    /// Control horizon Nc (move blocking).
-    pub control_horizon: u32,
-    /// Names of θ, e.g. `pos_m, vel_m_s, tilt_rad, tilt_rate_rad_s, ref_m_s2`.
-    pub parameter_names: Vec<String>,
-    /// Names of u, e.g. `lin_acc_m_s2, tilt_acc_rad_s2`.
-    pub input_names: Vec<String>,
+    /// The MPC the table solves: its step, horizons and the names of θ and u.
+    pub mpc: AxisMpc,
     /// Dimension n of θ.
     pub n_theta: usize,
     /// Dimension m of the first move u.
@@ -301,11 +293,7 @@ impl AxisTable {
             tracked: Tracked::checked(&meta.tracked),
             tilt: meta.tilt.as_deref().and_then(Tilt::checked),
             tilt_sign: meta.tilt_sign,
-            sample_time_s: meta.sample_time_s,
-            horizon: meta.horizon,
-            control_horizon: meta.control_horizon,
-            parameter_names: meta.parameter_names.clone(),
-            input_names: meta.input_names.clone(),
+            mpc: meta.mpc.clone(),
             n_theta: n,
             n_u: m,
             n_z: nz,

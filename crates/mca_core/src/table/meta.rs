@@ -22,11 +22,7 @@ pub(super) struct AxisMeta {
     pub(super) tracked: String,
     pub(super) tilt: Option<String>,
     pub(super) tilt_sign: f64,
-    pub(super) sample_time_s: f64,
-    pub(super) horizon: u32,
-    pub(super) control_horizon: u32,
-    pub(super) parameter_names: Vec<String>,
-    pub(super) input_names: Vec<String>,
+    pub(super) mpc: AxisMpc,
     pub(super) n_theta: usize,
     pub(super) n_u: usize,
     pub(super) n_z: usize,
@@ -38,6 +34,21 @@ pub(super) struct AxisMeta {
     pub(super) tree_depth: u64,
     pub(super) max_tests: u64,
     pub(super) arrays: BTreeMap<String, ArrayMeta>,
+}
+
+/// The MPC an axis's table solves (metadata fields of docs/table-format.md).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisMpc {
+    /// MPC sampling time T (s).
+    pub sample_time_s: f64,
+    /// Prediction horizon N.
+    pub horizon: u32,
+    /// Control horizon Nc (move blocking).
+    pub control_horizon: u32,
+    /// Names of θ, e.g. `pos_m, vel_m_s, tilt_rad, tilt_rate_rad_s, ref_m_s2`.
+    pub parameter_names: Vec<String>,
+    /// Names of u, e.g. `lin_acc_m_s2, tilt_acc_rad_s2`.
+    pub input_names: Vec<String>,
 }
 
 pub(super) struct ArrayMeta {
@@ -168,11 +179,13 @@ impl AxisMeta {
             tracked: f.string("tracked")?,
             tilt: f.opt_string("tilt")?,
             tilt_sign: f.number("tilt_sign")?,
-            sample_time_s: f.number("sample_time_s")?,
-            horizon: f.small("horizon")?,
-            control_horizon: f.small("control_horizon")?,
-            parameter_names: f.strings("parameter_names")?,
-            input_names: f.strings("input_names")?,
+            mpc: AxisMpc {
+                sample_time_s: f.number("sample_time_s")?,
+                horizon: f.small("horizon")?,
+                control_horizon: f.small("control_horizon")?,
+                parameter_names: f.strings("parameter_names")?,
+                input_names: f.strings("input_names")?,
+            },
             n_theta: usize_of("n_theta")?,
             n_u: usize_of("n_u")?,
             n_z: usize_of("n_z")?,
@@ -225,18 +238,21 @@ impl AxisMeta {
                 self.tilt_sign
             ));
         }
-        if !(self.sample_time_s.is_finite() && self.sample_time_s > 0.0) {
-            return fail(format!("sample_time_s {:?} is not > 0", self.sample_time_s));
+        if !(self.mpc.sample_time_s.is_finite() && self.mpc.sample_time_s > 0.0) {
+            return fail(format!(
+                "sample_time_s {:?} is not > 0",
+                self.mpc.sample_time_s
+            ));
         }
-        if !(1 <= self.control_horizon && self.control_horizon <= self.horizon) {
+        if !(1 <= self.mpc.control_horizon && self.mpc.control_horizon <= self.mpc.horizon) {
             return fail(format!(
                 "control_horizon {} not in [1, horizon = {}]",
-                self.control_horizon, self.horizon
+                self.mpc.control_horizon, self.mpc.horizon
             ));
         }
         for (what, names) in [
-            ("parameter_names", &self.parameter_names),
-            ("input_names", &self.input_names),
+            ("parameter_names", &self.mpc.parameter_names),
+            ("input_names", &self.mpc.input_names),
         ] {
             let distinct = names
                 .iter()
@@ -248,7 +264,8 @@ impl AxisMeta {
                 ));
             }
         }
-        if self.n_theta != self.parameter_names.len() || self.n_u != self.input_names.len() {
+        if self.n_theta != self.mpc.parameter_names.len() || self.n_u != self.mpc.input_names.len()
+        {
             return fail("n_theta / n_u do not match the names".into());
         }
         if self.n_regions < 1 {

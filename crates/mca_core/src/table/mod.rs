@@ -30,6 +30,7 @@ mod meta;
 pub use arrays::{ArraySpec, TABLE_ARRAYS};
 pub use axis::{AxisTable, ModelDofs, MpQp, Tilt, Tracked};
 pub use config_hash::config_hash;
+pub use meta::AxisMpc;
 
 use meta::{parse_metadata, parse_producer, Metadata};
 

@@ -7,6 +7,7 @@
     reason = "shared by several test binaries, each using a subset"
 )]
 
+use mca_core::table::AxisMpc;
 use serde_json::{json, Value};
 
 mod fixtures;
@@ -50,11 +51,9 @@ pub struct AxisArrays {
     pub tracked: String,
     pub tilt: Option<String>,
     pub tilt_sign: f64,
-    pub sample_time_s: f64,
-    pub horizon: u32,
-    pub control_horizon: u32,
-    pub parameter_names: Vec<String>,
-    pub input_names: Vec<String>,
+    /// The MPC's step, horizons and names of θ and u (the core's plain description of them;
+    /// this writer spells the keys itself).
+    pub mpc: AxisMpc,
     pub n_z: usize,
     pub n_constraints: usize,
     pub h: Vec<f64>,
@@ -80,10 +79,10 @@ pub struct AxisArrays {
 
 impl AxisArrays {
     pub fn n_theta(&self) -> usize {
-        self.parameter_names.len()
+        self.mpc.parameter_names.len()
     }
     pub fn n_u(&self) -> usize {
-        self.input_names.len()
+        self.mpc.input_names.len()
     }
     pub fn n_regions(&self) -> usize {
         self.region_facet_offsets.len() - 1
@@ -160,9 +159,9 @@ impl AxisArrays {
         json!({
             "name": self.name, "model": self.model, "tracked": self.tracked,
             "tilt": self.tilt, "tilt_sign": self.tilt_sign,
-            "sample_time_s": self.sample_time_s,
-            "horizon": self.horizon, "control_horizon": self.control_horizon,
-            "parameter_names": self.parameter_names, "input_names": self.input_names,
+            "sample_time_s": self.mpc.sample_time_s,
+            "horizon": self.mpc.horizon, "control_horizon": self.mpc.control_horizon,
+            "parameter_names": self.mpc.parameter_names, "input_names": self.mpc.input_names,
             "n_theta": self.n_theta(), "n_u": self.n_u(), "n_z": self.n_z,
             "n_constraints": self.n_constraints, "n_regions": self.n_regions(),
             "n_facets": self.facets.len() / (self.n_theta() + 1),

@@ -1,6 +1,6 @@
 //! Synthetic partitions of a box with a hand-built tree (seeded, reproducible).
 
-use super::{AxisArrays, Rng};
+use super::{AxisArrays, AxisMpc, Rng};
 
 /// Options of the synthetic partition.
 #[derive(Clone, Copy, Debug)]
@@ -78,11 +78,13 @@ pub fn synthetic(o: Synth) -> AxisArrays {
         tracked: "specific_force".into(),
         tilt: two_dof.then(|| "pitch".to_string()),
         tilt_sign: -1.0,
-        sample_time_s: 0.1,
-        horizon: 5,
-        control_horizon: 2,
-        parameter_names: (0..n).map(|i| format!("p{i}")).collect(),
-        input_names: (0..o.n_u).map(|i| format!("u{i}")).collect(),
+        mpc: AxisMpc {
+            sample_time_s: 0.1,
+            horizon: 5,
+            control_horizon: 2,
+            parameter_names: (0..n).map(|i| format!("p{i}")).collect(),
+            input_names: (0..o.n_u).map(|i| format!("u{i}")).collect(),
+        },
         n_z: nz,
         n_constraints: q,
         h,
