@@ -1,6 +1,7 @@
-//! Test-only `.mcat` writer (following docs/table-format.md, independent of `table.rs`) and a
-//! generator of synthetic partitions with a hand-built tree, so the table and point-location
-//! code is tested without Python. Not every test binary uses every helper.
+//! Test-only `.mcat` writer (following docs/table-format.md: its own keys, layout and CRC,
+//! independent of the loader in `table/`, of which it borrows only the plain `AxisMpc` record)
+//! and a generator of synthetic partitions with a hand-built tree, so the table and
+//! point-location code is tested without Python. Not every test binary uses every helper.
 #![allow(
     dead_code,
     unused_imports,
