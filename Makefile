@@ -25,7 +25,7 @@ lint:  ## rustfmt, clippy, ruff, mypy, stubtest
 	$(PY) -m mypy.stubtest mca_server._core
 
 test-rust:  ## the Rust core's tests (no Python needed)
-	cargo test -p mca_core --locked
+	cargo test -p mca_core -p mca_link --locked
 
 test-py:  ## the Python test suite (real Clarabel, real Zenoh, real MCAP)
 	$(PY) -m pytest -q

@@ -1,0 +1,276 @@
+//! The server's one Zenoh session and its declarations: the vehicle-motion subscriber
+//! (callback on a zenoh thread → [`Plane::ingest`]), the command publisher (driven by the
+//! publisher thread, [`Plane::pump_once`]), the status publisher, the control and config
+//! queryables (handed to the control plane, [`QueryChannel`]) and the liveliness token.
+
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use mca_core::engine::{monotonic_ns, Engine};
+use zenoh::bytes::Encoding;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::Queryable;
+use zenoh::{Session, Wait};
+
+use crate::keys::RigKeys;
+use crate::plane::Plane;
+use crate::queries::{QueryChannel, QueryKind};
+use crate::rt;
+
+/// How the publisher thread waits for the next tick at most (it is woken per tick).
+const PUMP_WAIT: Duration = Duration::from_millis(20);
+
+/// What [`Link::open`] needs.
+#[derive(Clone, Debug)]
+pub struct LinkConfig {
+    /// The zenoh session config (JSON5 text, as `zenoh::Config::from_json5` reads it).
+    pub zenoh_json5: String,
+    pub prefix: String,
+    pub rig: String,
+    /// SCHED_FIFO priority of the publisher thread and zenoh's threads (0 = normal).
+    pub io_priority: i32,
+    /// Threads of this process that keep their scheduling (e.g. the Python interpreter's).
+    pub keep_tids: Vec<i32>,
+    /// Per-tick log records that may wait for the recorder.
+    pub log_capacity: usize,
+    /// Control/config queries that may wait for the control plane.
+    pub query_capacity: usize,
+}
+
+/// An error of the session or of a declaration, with zenoh's text.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LinkError(pub String);
+
+impl std::fmt::Display for LinkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for LinkError {}
+
+fn err(what: &str) -> impl FnOnce(zenoh::Error) -> LinkError + '_ {
+    move |e| LinkError(format!("{what}: {e}"))
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Outcome of the SCHED_FIFO requests for the I/O threads.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct IoRealtime {
+    pub priority: i32,
+    pub raised: u32,
+    /// errno of the first refusal (0 = none).
+    pub refused_errno: i32,
+    pub refused: u32,
+}
+
+/// The data plane on its session. [`Link::start`] starts publishing; [`Link::stop`] ends it.
+pub struct Link {
+    plane: Arc<Plane>,
+    keys: RigKeys,
+    session: Session,
+    command_pub: Mutex<Option<Publisher<'static>>>,
+    status_pub: Publisher<'static>,
+    subscriber: Mutex<Option<Subscriber<()>>>,
+    queryables: Mutex<Vec<Queryable<()>>>,
+    token: Mutex<Option<LivelinessToken>>,
+    pump: Mutex<Option<JoinHandle<()>>>,
+    queries: Arc<QueryChannel>,
+    io_priority: i32,
+    io_realtime: Mutex<IoRealtime>,
+}
+
+impl Link {
+    /// Open the session and declare everything; inputs flow into `engine` from here on.
+    pub fn open(engine: Arc<Engine>, cfg: &LinkConfig) -> Result<Link, LinkError> {
+        let zconf = zenoh::Config::from_json5(&cfg.zenoh_json5)
+            .map_err(err("the zenoh config is invalid"))?;
+        let session = zenoh::open(zconf)
+            .wait()
+            .map_err(err("cannot open the zenoh session"))?;
+        let keys = RigKeys::new(&cfg.prefix, &cfg.rig);
+        let capacity = engine.config().queue_capacity;
+        let plane = Arc::new(Plane::new(engine, capacity, cfg.log_capacity));
+        let command_pub = session
+            .declare_publisher(keys.platform_command.clone())
+            .encoding(Encoding::from("application/cdr"))
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::RealTime)
+            .express(true)
+            .wait()
+            .map_err(err("cannot declare the command publisher"))?;
+        let status_pub = session
+            .declare_publisher(keys.status.clone())
+            .encoding(Encoding::APPLICATION_JSON)
+            .wait()
+            .map_err(err("cannot declare the status publisher"))?;
+        let queries = Arc::new(QueryChannel::new(cfg.query_capacity));
+        let mut queryables = Vec::new();
+        for (key, kind) in [
+            (&keys.control, QueryKind::Control),
+            (&keys.config, QueryKind::Config),
+        ] {
+            let channel = Arc::clone(&queries);
+            let reply_key = key.clone();
+            let q = session
+                .declare_queryable(key.clone())
+                .callback(move |query| channel.offer(kind, &reply_key, query))
+                .wait()
+                .map_err(err("cannot declare a queryable"))?;
+            queryables.push(q);
+        }
+        let ingest = Arc::clone(&plane);
+        let io_priority = cfg.io_priority;
+        let subscriber = session
+            .declare_subscriber(keys.vehicle_motion.clone())
+            .callback(move |sample| {
+                let receive_ns = monotonic_ns();
+                ingest.ingest(&sample.payload().to_bytes(), receive_ns);
+            })
+            .wait()
+            .map_err(err("cannot declare the vehicle-motion subscriber"))?;
+        let link = Link {
+            plane,
+            keys,
+            session,
+            command_pub: Mutex::new(Some(command_pub)),
+            status_pub,
+            subscriber: Mutex::new(Some(subscriber)),
+            queryables: Mutex::new(queryables),
+            token: Mutex::new(None),
+            pump: Mutex::new(None),
+            queries,
+            io_priority,
+            io_realtime: Mutex::new(IoRealtime {
+                priority: io_priority,
+                ..IoRealtime::default()
+            }),
+        };
+        if io_priority > 0 {
+            link.raise_io_threads(&cfg.keep_tids);
+        }
+        Ok(link)
+    }
+
+    /// SCHED_FIFO for zenoh's threads (every thread now but the caller and `keep`).
+    fn raise_io_threads(&self, keep: &[i32]) {
+        let me = rt::current_tid();
+        let mut out = lock(&self.io_realtime);
+        for tid in rt::thread_ids() {
+            if tid == me || keep.contains(&tid) {
+                continue;
+            }
+            match rt::raise_thread(tid, self.io_priority) {
+                Ok(()) => out.raised += 1,
+                Err(errno) => {
+                    out.refused += 1;
+                    if out.refused_errno == 0 {
+                        out.refused_errno = errno;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Start the publisher thread and declare the liveliness token.
+    pub fn start(&self) -> Result<(), LinkError> {
+        let mut slot = lock(&self.pump);
+        if slot.is_some() {
+            return Ok(());
+        }
+        let Some(publisher) = lock(&self.command_pub).take() else {
+            return Err(LinkError("the link was stopped; open a new one".into()));
+        };
+        let plane = Arc::clone(&self.plane);
+        let priority = self.io_priority;
+        let (tx, rx) = std::sync::mpsc::channel();
+        let handle = std::thread::Builder::new()
+            .name("mca-publish".into())
+            .spawn(move || {
+                let rt = if priority > 0 {
+                    rt::raise_current(priority).err().unwrap_or(0)
+                } else {
+                    0
+                };
+                let _ = tx.send(rt);
+                let mut put = |bytes: &[u8]| publisher.put(bytes.to_vec()).wait().is_ok();
+                while plane.pump_once(PUMP_WAIT, &mut put) {}
+                let _ = publisher.undeclare().wait();
+            })
+            .map_err(|e| LinkError(format!("cannot start the publisher thread: {e}")))?;
+        if let Ok(errno) = rx.recv() {
+            let mut io = lock(&self.io_realtime);
+            if errno == 0 && priority > 0 {
+                io.raised += 1;
+            } else if errno != 0 {
+                io.refused += 1;
+                if io.refused_errno == 0 {
+                    io.refused_errno = errno;
+                }
+            }
+        }
+        *slot = Some(handle);
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(self.keys.alive.clone())
+            .wait()
+            .map_err(err("cannot declare the liveliness token"))?;
+        *lock(&self.token) = Some(token);
+        Ok(())
+    }
+
+    /// Stop in order: inputs and the token, the engine, then the publisher thread once it
+    /// published and logged every tick; the queryables and the session close last.
+    pub fn stop(&self) {
+        if let Some(t) = lock(&self.token).take() {
+            let _ = t.undeclare().wait();
+        }
+        if let Some(s) = lock(&self.subscriber).take() {
+            let _ = s.undeclare().wait();
+        }
+        let _ = self.plane.engine().stop();
+        self.plane.finish();
+        if let Some(h) = lock(&self.pump).take() {
+            let _ = h.join();
+        }
+        for q in lock(&self.queryables).drain(..) {
+            let _ = q.undeclare().wait();
+        }
+        self.queries.close();
+        let _ = self.session.close().wait();
+    }
+
+    pub fn plane(&self) -> &Plane {
+        &self.plane
+    }
+
+    pub fn queries(&self) -> &QueryChannel {
+        &self.queries
+    }
+
+    /// Put one status document (JSON text) on `<prefix>/<rig>/status`.
+    pub fn put_status(&self, json: &str) -> Result<(), LinkError> {
+        self.status_pub
+            .put(json.to_owned())
+            .wait()
+            .map_err(err("cannot put the status"))
+    }
+
+    /// The SCHED_FIFO outcome of the I/O threads.
+    pub fn io_realtime(&self) -> IoRealtime {
+        lock(&self.io_realtime).clone()
+    }
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}

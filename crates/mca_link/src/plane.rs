@@ -1,0 +1,351 @@
+//! The data plane between Zenoh and the engine, without Zenoh types: what the subscriber's
+//! callback does with a payload ([`Plane::ingest`]) and what the publisher thread does with
+//! each tick's record and each engine event ([`Plane::pump_once`]). Kept apart from the
+//! session so that its accounting is tested without a network.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
+
+use crossbeam_queue::ArrayQueue;
+use mca_core::engine::{monotonic_ns, Engine, EngineEvent, TickRecord};
+use mca_core::supervisor::ControlRequest;
+use serde_json::json;
+
+use crate::names;
+use crate::records::{LogQueue, LogRecord, Topic};
+use crate::wire::{self, CommandHeader, VehicleMotion};
+
+/// Most bytes of a malformed payload kept in its log record (hex).
+pub const MALFORMED_KEEP_BYTES: usize = 256;
+/// Verdicts kept for [`Plane::await_verdict`] (requests come one at a time).
+const VERDICT_CAPACITY: usize = 64;
+
+/// A control request's outcome as the tick applied it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Verdict {
+    pub request: ControlRequest,
+    pub accepted: bool,
+    pub tick: u64,
+}
+
+/// Counters of the data plane (status).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PlaneCounts {
+    /// Payloads that were not a valid VehicleMotion.
+    pub malformed: u64,
+    /// Valid samples the engine's input queue could not take.
+    pub queue_full: u64,
+    pub commands_published: u64,
+    /// Puts zenoh refused (the command was still logged).
+    pub put_errors: u64,
+    /// Longest `put` of a command (ns).
+    pub max_put_ns: u64,
+    /// Longest wait from a tick's end to its command's publication (ns).
+    pub max_publish_delay_ns: u64,
+    /// Log records dropped because the recorder fell behind, per topic (records::TOPICS).
+    pub log_dropped: [u64; 5],
+}
+
+/// State shared by the subscriber callback, the publisher thread and the control plane.
+pub struct Plane {
+    engine: Arc<Engine>,
+    log: LogQueue,
+    /// Samples handed to the engine, in push order, until the engine reports on them.
+    pushed: ArrayQueue<(VehicleMotion, u64)>,
+    /// Keeps `pushed` and the engine's input queue in the same order with several senders.
+    ingest_order: Mutex<()>,
+    verdicts: Mutex<VecDeque<Verdict>>,
+    verdict_ready: Condvar,
+    request_serial: Mutex<()>,
+    malformed: AtomicU64,
+    queue_full: AtomicU64,
+    commands: AtomicU64,
+    put_errors: AtomicU64,
+    max_put_ns: AtomicU64,
+    max_publish_delay_ns: AtomicU64,
+    stop: AtomicBool,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+fn json_bytes(v: &serde_json::Value) -> Vec<u8> {
+    v.to_string().into_bytes()
+}
+
+/// A float as Python's `repr` writes the usual values (`nan`, `inf`, `1.5`, `1000000.0`).
+fn float_text(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf" } else { "-inf" }.into()
+    } else {
+        format!("{v:?}")
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl Plane {
+    /// `log_capacity` records of the per-tick topics may wait for the recorder.
+    pub fn new(engine: Arc<Engine>, input_capacity: usize, log_capacity: usize) -> Plane {
+        Plane {
+            engine,
+            log: LogQueue::new(log_capacity, 4096),
+            pushed: ArrayQueue::new(2 * input_capacity.max(1)),
+            ingest_order: Mutex::new(()),
+            verdicts: Mutex::new(VecDeque::with_capacity(VERDICT_CAPACITY)),
+            verdict_ready: Condvar::new(),
+            request_serial: Mutex::new(()),
+            malformed: AtomicU64::new(0),
+            queue_full: AtomicU64::new(0),
+            commands: AtomicU64::new(0),
+            put_errors: AtomicU64::new(0),
+            max_put_ns: AtomicU64::new(0),
+            max_publish_delay_ns: AtomicU64::new(0),
+            stop: AtomicBool::new(false),
+        }
+    }
+
+    pub fn engine(&self) -> &Engine {
+        &self.engine
+    }
+
+    pub fn log(&self) -> &LogQueue {
+        &self.log
+    }
+
+    /// One payload from the vehicle-motion subscriber, received at `receive_ns`: decoded,
+    /// checked and handed to the engine; a malformed one is counted and logged with its bytes.
+    pub fn ingest(&self, payload: &[u8], receive_ns: u64) {
+        let m = match wire::decode_vehicle_motion(payload) {
+            Ok(m) => m,
+            Err(err) => {
+                self.malformed.fetch_add(1, Ordering::Relaxed);
+                let kept = &payload[..payload.len().min(MALFORMED_KEEP_BYTES)];
+                self.log_json(
+                    Topic::InputRejected,
+                    receive_ns,
+                    &json!({"reason": "malformed", "detail": err.to_string(),
+                            "bytes": payload.len(), "receive_ns": receive_ns,
+                            "payload_hex": hex(kept)}),
+                );
+                return;
+            }
+        };
+        let pushed = {
+            let _order = lock(&self.ingest_order);
+            // an entry whose push fails below is skipped by seq when the events are paired
+            let _ = self.pushed.push((m, receive_ns));
+            self.engine.push_input_at(m.sample(), receive_ns)
+        };
+        if !pushed {
+            self.queue_full.fetch_add(1, Ordering::Relaxed);
+            self.log_json(
+                Topic::InputRejected,
+                receive_ns,
+                &json!({"seq": m.seq, "reason": "queue_full", "receive_ns": receive_ns,
+                        "bytes": payload.len()}),
+            );
+        }
+    }
+
+    fn log_json(&self, topic: Topic, log_ns: u64, v: &serde_json::Value) {
+        self.log.push(LogRecord {
+            topic,
+            log_ns,
+            publish_ns: log_ns,
+            data: json_bytes(v),
+        });
+    }
+
+    /// Wait up to `timeout` for the next tick, then publish every record with `put` and log
+    /// every event. Returns false once stopped and everything produced was handled.
+    pub fn pump_once(&self, timeout: Duration, put: &mut dyn FnMut(&[u8]) -> bool) -> bool {
+        let stopping = self.stop.load(Ordering::Acquire) && !self.engine.is_running();
+        self.engine.wait(timeout);
+        while let Some(rec) = self.engine.pop_record() {
+            self.publish(&rec, put);
+        }
+        while let Some(event) = self.engine.pop_event() {
+            self.on_event(event);
+        }
+        !stopping
+    }
+
+    fn publish(&self, rec: &TickRecord, put: &mut dyn FnMut(&[u8]) -> bool) {
+        let seq = self.commands.fetch_add(1, Ordering::Relaxed) + 1;
+        let stamp_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as i64);
+        let header = CommandHeader {
+            state: rec.info.state as u8,
+            seq,
+            tick: rec.info.tick,
+            stamp_ns,
+            input_seq: rec.info.input_seq,
+        };
+        let bytes = wire::encode_platform_command(&header, &rec.command.row);
+        let before_ns = monotonic_ns();
+        if !put(&bytes) {
+            self.put_errors.fetch_add(1, Ordering::Relaxed);
+        }
+        let publish_ns = monotonic_ns();
+        self.max_put_ns
+            .fetch_max(publish_ns - before_ns, Ordering::Relaxed);
+        self.max_publish_delay_ns.fetch_max(
+            publish_ns.saturating_sub(rec.timing.end_ns),
+            Ordering::Relaxed,
+        );
+        self.log.push(LogRecord {
+            topic: Topic::PlatformCommand,
+            log_ns: publish_ns,
+            publish_ns,
+            data: bytes.to_vec(),
+        });
+        self.log.push(LogRecord {
+            topic: Topic::Tick,
+            log_ns: rec.timing.start_ns,
+            publish_ns: rec.timing.start_ns,
+            data: wire::encode_tick_timing(rec, publish_ns).to_vec(),
+        });
+    }
+
+    /// The pushed sample the engine reports on (pairs in push order, skipping orphans).
+    fn take_pushed(&self, seq: u64, receive_ns: u64) -> Option<VehicleMotion> {
+        while let Some((m, r)) = self.pushed.pop() {
+            if m.seq == seq && r == receive_ns {
+                return Some(m);
+            }
+        }
+        None
+    }
+
+    fn on_event(&self, event: EngineEvent) {
+        match event {
+            EngineEvent::Input {
+                seq,
+                t_sender_s,
+                receive_ns,
+                tick,
+                verdict,
+            } => {
+                let m = self.take_pushed(seq, receive_ns).unwrap_or(VehicleMotion {
+                    seq,
+                    stamp_ns: (t_sender_s * 1e9).round() as i64,
+                    specific_force_m_s2: [f64::NAN; 3],
+                    angular_rate_rad_s: [f64::NAN; 3],
+                });
+                let code = names::verdict_code(verdict);
+                self.log.push(LogRecord {
+                    topic: Topic::VehicleMotion,
+                    log_ns: receive_ns,
+                    publish_ns: receive_ns,
+                    data: wire::encode_received_motion(code, &m, receive_ns, tick).to_vec(),
+                });
+                if let Some(reason) = names::reject_reason(verdict) {
+                    let values: Vec<String> = m
+                        .specific_force_m_s2
+                        .iter()
+                        .chain(&m.angular_rate_rad_s)
+                        .map(|v| float_text(*v))
+                        .collect();
+                    self.log_json(
+                        Topic::InputRejected,
+                        receive_ns,
+                        &json!({"seq": seq, "reason": reason, "receive_ns": receive_ns,
+                                "tick": tick, "values": values}),
+                    );
+                }
+            }
+            EngineEvent::Request {
+                tick,
+                request,
+                accepted,
+            } => {
+                {
+                    let mut v = lock(&self.verdicts);
+                    if v.len() == VERDICT_CAPACITY {
+                        v.pop_front();
+                    }
+                    v.push_back(Verdict {
+                        request,
+                        accepted,
+                        tick,
+                    });
+                }
+                self.verdict_ready.notify_all();
+                let now = monotonic_ns();
+                self.log_json(
+                    Topic::Events,
+                    now,
+                    &json!({"kind": "request", "tick": tick, "request": names::request(request),
+                            "accepted": accepted, "time_ns": now}),
+                );
+            }
+            EngineEvent::State { tick, from, to } => {
+                let now = monotonic_ns();
+                self.log_json(
+                    Topic::Events,
+                    now,
+                    &json!({"kind": "state", "tick": tick, "from": names::state(from),
+                            "to": names::state(to), "time_ns": now}),
+                );
+            }
+        }
+    }
+
+    /// Queue `request` for the next tick and wait for its verdict (at most `timeout`).
+    /// Err: the request queue is full, the engine refused it, or no verdict came in time.
+    pub fn request(&self, request: ControlRequest, timeout: Duration) -> Result<Verdict, String> {
+        let _serial = lock(&self.request_serial);
+        lock(&self.verdicts).clear(); // verdicts of earlier, timed-out requests
+        match self.engine.request(request) {
+            Ok(true) => {}
+            Ok(false) => return Err("control queue full, request dropped".into()),
+            Err(e) => return Err(e.to_string()),
+        }
+        let deadline = std::time::Instant::now() + timeout;
+        let mut v = lock(&self.verdicts);
+        loop {
+            if let Some(k) = v.iter().position(|x| x.request == request) {
+                let verdict = v[k];
+                v.remove(k);
+                return Ok(verdict);
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Err(format!("no verdict in {} s", timeout.as_secs_f64()));
+            }
+            v = self
+                .verdict_ready
+                .wait_timeout(v, left)
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .0;
+        }
+    }
+
+    /// No more ticks are wanted: once the engine has stopped, [`Plane::pump_once`] handles
+    /// what is left and returns false.
+    pub fn finish(&self) {
+        self.stop.store(true, Ordering::Release);
+    }
+
+    /// The counters now.
+    pub fn counts(&self) -> PlaneCounts {
+        PlaneCounts {
+            malformed: self.malformed.load(Ordering::Relaxed),
+            queue_full: self.queue_full.load(Ordering::Relaxed),
+            commands_published: self.commands.load(Ordering::Relaxed),
+            put_errors: self.put_errors.load(Ordering::Relaxed),
+            max_put_ns: self.max_put_ns.load(Ordering::Relaxed),
+            max_publish_delay_ns: self.max_publish_delay_ns.load(Ordering::Relaxed),
+            log_dropped: self.log.dropped(),
+        }
+    }
+}
