@@ -24,10 +24,14 @@ __all__ = [
     "DofBounds",
     "Engine",
     "Hexapod",
+    "Link",
+    "Query",
     "Table",
     "__version__",
     "axis_bounds",
     "build_tree",
+    "decode_vehicle_motion",
+    "encode_platform_command",
     "monotonic_ns",
     "order_candidates",
 ]
@@ -363,3 +367,78 @@ class Hexapod:
         self, pose_half: Sequence[float], rate_half: Sequence[float]
     ) -> tuple[float, float]:
         """(sound upper bound, largest found) of the actuator speed over the box, m/s."""
+@final
+class Query:
+    """A ``control`` or ``config`` query waiting for its answer (``Link.next_query``).
+    Dropped unanswered, the querier gets no reply."""
+
+    @property
+    def kind(self) -> str:
+        """``"control"`` or ``"config"``."""
+    @property
+    def request(self) -> str:
+        """The payload text, else the ``request=`` (or ``cmd=``) parameter; trimmed, lower case."""
+    def reply(self, json: str) -> None:
+        """Answer on the queryable's key and end the query (McaError if zenoh refuses,
+        StateError if it was answered already)."""
+    def reply_err(self, json: str) -> None:
+        """Answer with an error reply and end the query."""
+
+@final
+class Link:
+    """The Rust data plane on the server's one zenoh session (crate ``mca_link``), opened
+    from ``zenoh_json5`` (McaError naming zenoh's reason if it cannot): the vehicle-motion
+    subscriber hands each valid payload to ``engine`` in zenoh's callback thread (malformed
+    ones are counted and logged with their bytes); after ``start()`` a publisher thread
+    woken per tick puts each command on ``<prefix>/<rig>/platform/command`` (express,
+    BLOCK, REAL_TIME) and queues the log records. ``io_priority`` > 0: SCHED_FIFO for that
+    thread and for every thread of the process now but ``keep_tids`` and the caller.
+    At most ``log_capacity`` per-tick records wait for ``drain_log``; more are dropped and
+    counted (``status()["log_dropped"]``). Nothing here takes the GIL on the data path."""
+
+    def __new__(
+        cls,
+        engine: Engine,
+        zenoh_json5: str,
+        prefix: str,
+        rig: str,
+        io_priority: int = 0,
+        keep_tids: Sequence[int] = ...,
+        log_capacity: int = 262144,
+        query_capacity: int = 64,
+    ) -> Self: ...
+    def start(self) -> None:
+        """Start the publisher thread and declare the liveliness token ``<prefix>/<rig>/alive``."""
+    def stop(self) -> None:
+        """Undeclare the token and the subscriber, stop the engine, publish and log the last
+        ticks, close the session (GIL released). Idempotent."""
+    def next_query(self, timeout_s: float) -> Query | None:
+        """The next control/config query, waiting at most ``timeout_s`` (GIL released)."""
+    def request(self, request: str, timeout_s: float = 1.0) -> tuple[bool, int]:
+        """Queue a control request for the next tick and wait for its verdict:
+        (accepted, tick). StateError: queue full, refused while stopped, or no verdict."""
+    def put_status(self, json: str) -> None:
+        """Put a status document on ``<prefix>/<rig>/status``."""
+    def drain_log(
+        self, max_records: int = 65536
+    ) -> list[tuple[str, list[int], list[int], list[bytes]]]:
+        """Up to ``max_records`` log records grouped by topic: (topic, log_ns, publish_ns,
+        payloads), CLOCK_MONOTONIC ns, each group in queue order."""
+    def pending_log(self) -> int:
+        """Log records waiting for ``drain_log``."""
+    def status(self) -> dict[str, Any]:
+        """``rejected_malformed``, ``dropped_queue_full``, ``commands_published``,
+        ``put_errors``, ``max_put_us``, ``max_publish_delay_us`` (tick end → put returned),
+        ``log_dropped`` (topic → count), ``log_pending``, ``queries_refused``,
+        ``io_priority``, ``io_threads_raised``, ``io_threads_refused``, ``io_refused_errno``."""
+
+def encode_platform_command(
+    state: int, seq: int, tick: int, stamp_ns: int, input_seq: int, row: Sequence[float]
+) -> bytes:
+    """The data plane's ``PlatformCommand`` encoder (196 bytes)."""
+
+def decode_vehicle_motion(
+    payload: bytes,
+) -> tuple[int, int, list[float], list[float]]:
+    """The data plane's ``VehicleMotion`` decoder: (seq, stamp_ns, specific_force,
+    angular_rate); ProtocolError when the size, header or version is wrong."""

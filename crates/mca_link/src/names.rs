@@ -5,12 +5,7 @@ use mca_core::supervisor::{ControlRequest, SupervisorState};
 
 /// `engage`, `park`, `estop`, `reset`.
 pub fn request(req: ControlRequest) -> &'static str {
-    match req {
-        ControlRequest::Engage => "engage",
-        ControlRequest::Park => "park",
-        ControlRequest::EStop => "estop",
-        ControlRequest::Reset => "reset",
-    }
+    req.name()
 }
 
 /// The request of one of [`request`]'s names.
@@ -26,13 +21,7 @@ pub fn parse_request(name: &str) -> Option<ControlRequest> {
 
 /// `idle`, `engaging`, `running`, `parking`, `fault`.
 pub fn state(state: SupervisorState) -> &'static str {
-    match state {
-        SupervisorState::Idle => "idle",
-        SupervisorState::Engaging => "engaging",
-        SupervisorState::Running => "running",
-        SupervisorState::Parking => "parking",
-        SupervisorState::Fault => "fault",
-    }
+    state.name()
 }
 
 /// The reason of a rejected sample, None when accepted.

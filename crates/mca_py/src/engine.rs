@@ -1,6 +1,7 @@
 //! `_core.Engine`: the real-time tick thread (mca_core::engine), GIL-free.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use mca_core::cueing::Cueing;
@@ -19,7 +20,14 @@ const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 
 #[pyclass(module = "mca_server._core", name = "Engine", frozen)]
 pub struct PyEngine {
-    engine: Engine,
+    engine: Arc<Engine>,
+}
+
+impl PyEngine {
+    /// The engine, shared with the data plane (`_core.Link`).
+    pub(crate) fn shared(&self) -> Arc<Engine> {
+        Arc::clone(&self.engine)
+    }
 }
 
 #[pymethods]
@@ -70,7 +78,9 @@ impl PyEngine {
             input_wait_ns: (input_wait_us * 1e3).round() as u64,
         };
         let engine = Engine::new(cueing, config).map_err(to_py)?;
-        Ok(PyEngine { engine })
+        Ok(PyEngine {
+            engine: Arc::new(engine),
+        })
     }
 
     /// Start the tick thread (StateError if it runs already).

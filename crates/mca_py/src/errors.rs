@@ -14,6 +14,7 @@ import_exception!(mca_server.errors, ConfigError);
 import_exception!(mca_server.errors, InputError);
 import_exception!(mca_server.errors, StateError);
 import_exception!(mca_server.errors, BuildError);
+import_exception!(mca_server.errors, ProtocolError);
 
 /// Map a core error onto the Python exception tree (message kept verbatim).
 pub fn to_py(err: CoreError) -> PyErr {

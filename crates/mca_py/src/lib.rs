@@ -9,6 +9,7 @@ mod cueing;
 mod engine;
 mod errors;
 mod kinematics;
+mod link;
 mod names;
 mod replay;
 mod rows;
@@ -41,5 +42,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<cueing::PyCueing>()?;
     m.add_class::<engine::PyEngine>()?;
     m.add_class::<kinematics::PyHexapod>()?;
+    m.add_class::<link::PyLink>()?;
+    m.add_class::<link::PyQuery>()?;
+    m.add_function(wrap_pyfunction!(link::encode_platform_command, m)?)?;
+    m.add_function(wrap_pyfunction!(link::decode_vehicle_motion, m)?)?;
     Ok(())
 }

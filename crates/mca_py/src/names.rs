@@ -1,7 +1,7 @@
 //! The strings of the Python API ↔ the core's enums.
 
 use mca_core::cueing::Algorithm;
-use mca_core::sample::{InputVerdict, RejectReason};
+use mca_core::sample::InputVerdict;
 use mca_core::supervisor::{ControlRequest, SupervisorState};
 use pyo3::PyResult;
 
@@ -18,15 +18,11 @@ pub fn algorithm(name: &str) -> PyResult<Algorithm> {
 }
 
 pub fn request(name: &str) -> PyResult<ControlRequest> {
-    match name {
-        "engage" => Ok(ControlRequest::Engage),
-        "park" => Ok(ControlRequest::Park),
-        "estop" => Ok(ControlRequest::EStop),
-        "reset" => Ok(ControlRequest::Reset),
-        _ => Err(input(format!(
+    mca_link::names::parse_request(name).ok_or_else(|| {
+        input(format!(
             "request must be one of 'engage', 'park', 'estop', 'reset', got {name:?}"
-        ))),
-    }
+        ))
+    })
 }
 
 pub fn request_name(req: ControlRequest) -> &'static str {
@@ -39,16 +35,13 @@ pub fn state(state: SupervisorState) -> &'static str {
 
 /// (`"accepted"` | `"rejected"`, reason or None).
 pub fn verdict(v: InputVerdict) -> (&'static str, Option<&'static str>) {
-    match v {
-        InputVerdict::Accepted => ("accepted", None),
-        InputVerdict::Rejected(r) => (
-            "rejected",
-            Some(match r {
-                RejectReason::NonFinite => "nonfinite",
-                RejectReason::OutOfRange => "out_of_range",
-                RejectReason::Duplicate => "duplicate",
-                RejectReason::OutOfOrder => "out_of_order",
-            }),
-        ),
-    }
+    let reason = mca_link::names::reject_reason(v);
+    (
+        if reason.is_none() {
+            "accepted"
+        } else {
+            "rejected"
+        },
+        reason,
+    )
 }

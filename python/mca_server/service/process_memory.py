@@ -9,8 +9,7 @@
   (docs/service.md has the figures).
 - :func:`lock_memory` (with ``engine.realtime_priority > 0``): ``mlockall`` so that no page
   of the process is reclaimed and faulted back in under the tick thread.
-- :func:`realtime_threads` (with ``engine.realtime_priority > 0``): SCHED_FIFO for the
-  process's I/O threads.
+(SCHED_FIFO for the data-plane threads is set by the Rust data plane, ``_core.Link``.)
 
 Both report their outcome as a short string and never raise.
 """
@@ -64,20 +63,3 @@ def lock_memory() -> str:
     if rc != 0:
         return f"memory not locked ({os.strerror(ctypes.get_errno())})"
     return "memory locked"
-
-
-def realtime_threads(priority: int, exclude: set[int | None]) -> str:
-    """SCHED_FIFO for every thread of this process (zenoh's I/O threads, input, drain) but
-    the recorder's: a loaded machine then delays the input → tick → publish path no more
-    than the tick itself (the core's thread gets ``engine.realtime_priority``)."""
-    done, failed = 0, 0
-    for name in os.listdir("/proc/self/task"):
-        tid = int(name)
-        if tid in exclude:
-            continue
-        try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-            done += 1
-        except (PermissionError, ProcessLookupError, OSError):
-            failed += 1
-    return f"SCHED_FIFO {priority}: {done} threads" + (f", {failed} refused" if failed else "")

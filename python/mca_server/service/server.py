@@ -1,14 +1,19 @@
 """``mca serve``: the cueing server on Zenoh.
 
-Threads (the 1 kHz tick itself runs in the core's Rust thread, without the GIL):
+The data plane runs in Rust threads of this process and never takes the GIL
+(``_core.Link``, crate ``mca_link``): the server's one zenoh session, the vehicle-motion
+subscriber (decode, checks, hand-over to the engine in zenoh's callback thread), the 1 kHz
+tick (``_core.Engine``) and a publisher thread woken per tick that puts each
+``PlatformCommand`` (express, ``CongestionControl.BLOCK``, real-time priority) and turns
+ticks and events into log records. Python keeps the control plane, on the same session:
 
-- **input**: takes vehicle samples from a zenoh ring channel (no Python callback per sample
-  in zenoh's thread), decodes them and pushes them into the ``Engine`` (never blocks);
-- **drain**: ``engine.wait()`` (GIL released), ``engine.drain()``, publishes one
-  ``PlatformCommand`` per tick (express, ``CongestionControl.BLOCK``, real-time priority),
-  publishes the status at ``service.status_rate_hz`` and hands everything to the recorder;
-- **recorder** (``mca_server.log.recorder``): writes the MCAP file, flushing every 50 ms;
-- zenoh's own threads answer the ``control`` and ``config`` queryables (callbacks, rare).
+- **control** thread: takes the ``control`` and ``config`` queries from the link's bounded
+  inbox (GIL released while waiting) and answers them; a control request is queued for
+  the next tick and answered with the tick's verdict;
+- **log** thread: moves the link's log records (bounded queue; what does not fit is
+  counted, status ``log_dropped``) to the recorder and puts the status at
+  ``service.status_rate_hz``;
+- **recorder** (``mca_server.log.recorder``): writes the MCAP file, flushing every 50 ms.
 
 A liveliness token ``<prefix>/<rig>/alive`` is held while the server runs. ``SIGINT`` /
 ``SIGTERM`` stop it cleanly: inputs stop, the engine stops, the last commands are
@@ -17,7 +22,6 @@ published and logged and the MCAP file is finished.
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import json
 import os
@@ -29,28 +33,23 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import zenoh
 
 from mca_server.config import Config
-from mca_server.errors import McaError, ProtocolError
-from mca_server.kinematics.guard import ActuatorGuard
+from mca_server.errors import McaError, StateError
 from mca_server.log.recorder import Recorder
-from mca_server.log.tick_rows import TICK_INDEX, encode_tick
 from mca_server.native import core_hash, native_core
-from mca_server.service.actuator_out import ActuatorOut
-from mca_server.service.process_memory import lock_memory, realtime_threads, tune_malloc
+from mca_server.service.process_memory import lock_memory, tune_malloc
 from mca_server.service.table_choice import check_table_matches
 from mca_server.service.zenoh_config import server_config
 from mca_server.table.file_format import table_hash
 from mca_server.version import __version__
-from mca_server.wire import protocol
 from mca_server.wire.keys import CONTROL_REQUESTS, RigKeys
-from mca_server.wire.qos import HOT_QOS
 
-_INPUT_RING = 8192  # samples buffered between zenoh and the input thread (8 s at 1 kHz)
-#: core reject reason → ReceivedMotion.verdict code (docs/protocol.md)
-_VERDICT_CODES = {None: 0, "nonfinite": 1, "out_of_range": 2, "duplicate": 3, "out_of_order": 3}
+#: Longest wait of the control and log threads, so that a stop is seen promptly (s).
+_POLL_S = 0.02
+#: Environment variable of the test hook: hold the GIL this many ms on SIGUSR1.
+DEBUG_HOLD_GIL_ENV = "MCA_DEBUG_HOLD_GIL_MS"
 
 
 @dataclass
@@ -76,23 +75,15 @@ class Server:
         self._core = native_core()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
-        self._cmd_seq = 0
-        self._guard = ActuatorGuard.of(cfg)  # a hexapod: IK + limit check of every command
-        self._act: ActuatorOut | None = None
-        self._rejected_malformed = 0
-        self._dropped_full = 0
-        # (seq, stamp_ns, values) of every sample pushed, in push order: the core reports
-        # verdicts in the same order, so the drain thread pairs them to log the values.
-        self._pushed: collections.deque[tuple[int, int, list[float]]] = collections.deque()
-        # control requests waiting for the core's verdict (applied at the next tick)
-        self._verdicts: collections.deque[_PendingRequest] = collections.deque()
         self._last_status = 0.0
+        self._log_dropped_seen = 0
         self.log_path = options.log_path or self._default_log_path()
         self.engine: Any = None
-        self.session: zenoh.Session | None = None
+        self.link: Any = None
         self.recorder: Recorder | None = None
-        self.realtime = ""  # outcome of the SCHED_FIFO request for the I/O threads
+        self.realtime = ""  # outcome of the SCHED_FIFO requests and the memory lock
         self.memory = ""  # outcome of the malloc tuning
+        self._commands_published = 0
 
     def _default_log_path(self) -> Path:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
@@ -100,7 +91,9 @@ class Server:
 
     @property
     def commands_published(self) -> int:
-        return self._cmd_seq
+        if self.link is not None:
+            self._commands_published = int(self.link.status()["commands_published"])
+        return self._commands_published
 
     # ---- lifecycle ---------------------------------------------------------------------
 
@@ -119,9 +112,6 @@ class Server:
         }
 
     def start(self) -> None:
-        # Python only moves bytes here; a short switch interval keeps the drain thread from
-        # waiting 5 ms (the default) for the GIL behind the recorder or the input thread.
-        sys.setswitchinterval(2e-4)
         self.memory = tune_malloc()  # before any thread of the server starts
         doc = self.config_document()
         table_bytes = self.table_path.read_bytes()
@@ -159,43 +149,45 @@ class Server:
         zconf = self.options.zenoh_config
         if zconf is None:
             zconf = server_config(self._zenoh_config_path())
+        prio = e.realtime_priority
         try:
-            self.session = zenoh.open(zconf)
-        except Exception as exc:  # zenoh.ZError: endpoint busy, bad TLS files...
+            self.link = self._core.Link(
+                self.engine, str(zconf), self.cfg.service.prefix, self.cfg.service.rig,
+                io_priority=max(1, prio - 1) if prio > 0 else 0,
+                keep_tids=[threading.get_native_id(), self.recorder.native_id or 0],
+            )  # fmt: skip
+        except McaError as exc:  # endpoint busy, bad TLS files...
             self.recorder.close()
-            raise McaError(f"cannot open the zenoh session: {exc}") from None
-        s = self.session
-        self._pub_cmd = s.declare_publisher(
-            self.keys.platform_command, encoding="application/cdr", **HOT_QOS
-        )
-        if self._guard is not None:
-            pub = s.declare_publisher(
-                self.keys.platform_actuators, encoding="application/cdr", **HOT_QOS
-            )
-            self._act = ActuatorOut(self._guard, pub)
-        self._pub_status = s.declare_publisher(
-            self.keys.status, encoding=zenoh.Encoding.APPLICATION_JSON
-        )
-        self._sub = s.declare_subscriber(
-            self.keys.vehicle_motion, zenoh.handlers.RingChannel(_INPUT_RING)
-        )
-        self._q_control = s.declare_queryable(self.keys.control, self._on_control)
-        self._q_config = s.declare_queryable(self.keys.config, self._on_config)
-        if e.realtime_priority > 0:
-            # before the engine and the I/O threads start: they inherit the policy (the core
-            # then raises its tick thread to engine.realtime_priority)
-            self.realtime = realtime_threads(
-                max(1, e.realtime_priority - 1), exclude={self.recorder.native_id}
-            )
+            raise McaError(str(exc)) from None
         self.engine.start()
-        if e.realtime_priority > 0:
-            self.realtime += "; " + lock_memory()
-        self._event("info", what="started", table_hash=self.table_hash, memory=self.memory)
-        for name, target in (("mca-input", self._input_loop), ("mca-drain", self._drain_loop)):
+        self.link.start()
+        self.realtime = self._realtime_outcome(prio)
+        self._event("info", what="started", table_hash=self.table_hash, memory=self.memory,
+                    realtime=self.realtime)  # fmt: skip
+        for name, target in (("mca-control", self._control_loop), ("mca-log", self._log_loop)):
             t = threading.Thread(target=target, name=name, daemon=True)
             t.start()
             self._threads.append(t)
-        self._token = s.liveliness().declare_token(self.keys.alive)
+
+    def _realtime_outcome(self, priority: int) -> str:
+        """One line on the SCHED_FIFO requests (printed once when refused)."""
+        if priority <= 0:
+            return "normal scheduling (engine.realtime_priority = 0)"
+        io = self.link.status()
+        for _ in range(100):  # the tick thread sets its policy as it starts
+            tick = self.engine.status()
+            if tick["realtime"] != "pending":
+                break
+            time.sleep(0.001)
+        if tick["realtime"] == "applied" and io["io_threads_refused"] == 0:
+            return (f"SCHED_FIFO {priority} (tick), {io['io_priority']} "
+                    f"({io['io_threads_raised']} I/O threads); {lock_memory()}")  # fmt: skip
+        errno = tick["realtime_errno"] or io["io_refused_errno"]
+        line = (f"real-time scheduling not permitted ({os.strerror(errno)}): the data plane runs "
+                "at normal priority (run as root or with CAP_SYS_NICE, or set "
+                "engine.realtime_priority = 0)")  # fmt: skip
+        print(f"mca serve: {line}", file=sys.stderr, flush=True)
+        return line
 
     def _zenoh_config_path(self) -> Path | None:
         name = self.cfg.service.zenoh_config
@@ -209,22 +201,15 @@ class Server:
         if self._stop.is_set():
             return
         self._stop.set()
-        with contextlib.suppress(Exception):
-            self._token.undeclare()  # type: ignore[no-untyped-call]
-        with contextlib.suppress(Exception):
-            self._sub.undeclare()  # type: ignore[no-untyped-call]  # wakes the input thread
-        # no control/config callback may run once the session and the interpreter go down
-        for name in ("_q_control", "_q_config"):
-            with contextlib.suppress(Exception):
-                getattr(self, name).undeclare()
-        if self.engine is not None:
-            self.engine.stop()
+        if self.link is not None:
+            self._commands_published = self.commands_published
+            self.link.stop()  # the last ticks are published; the session closes
         for t in self._threads:
-            t.join(timeout=5.0)
-        self._drain_once()  # the last ticks
+            t.join(timeout=1.0)
+        if self.link is not None:
+            self._drain_log()
+            self._commands_published = int(self.link.status()["commands_published"])
         self._event("info", what="stopped")
-        if self.session is not None:
-            self.session.close()  # type: ignore[no-untyped-call]
         if self.recorder is not None:
             self.recorder.close()
 
@@ -237,162 +222,43 @@ class Server:
 
     # ---- threads -----------------------------------------------------------------------
 
-    def _input_loop(self) -> None:
-        engine, rec = self.engine, self.recorder
-        assert rec is not None
-        push = engine.push_input
-        decode = protocol.decode_vehicle_motion
-        sub = self._sub
-        pushed = self._pushed
-        while not self._stop.is_set():
-            try:
-                sample = sub.recv()
-            except Exception:
-                break  # undeclared: shutting down
-            payload = sample.payload.to_bytes()
-            try:
-                m = decode(payload)
-            except ProtocolError as exc:
-                self._rejected_malformed += 1
-                rec.put_json(
-                    "/input/rejected",
-                    time.monotonic_ns(),
-                    {"reason": "malformed", "detail": str(exc), "bytes": len(payload)},
-                )
-                continue
-            values = [*m.specific_force, *m.angular_rate]
-            # recorded before the push: the tick and the event drain may run before push
-            # returns; an entry of a dropped sample is skipped by _take_pushed (FIFO)
-            pushed.append((m.seq, m.stamp_ns, values))
-            if not push(m.seq, m.stamp_ns * 1e-9, values):
-                self._dropped_full += 1
-                rec.put_json(
-                    "/input/rejected",
-                    time.monotonic_ns(),
-                    {"seq": m.seq, "reason": "queue_full", "bytes": len(payload)},
-                )
-
-    def _drain_loop(self) -> None:
+    def _log_loop(self) -> None:
         period = 1.0 / self.cfg.service.status_rate_hz
         while not self._stop.is_set():
-            if self.engine.wait(0.05):
-                self._drain_once()
+            time.sleep(_POLL_S)
+            self._drain_log()
             now = time.monotonic()
             if now - self._last_status >= period:
                 self._last_status = now
                 self._publish_status()
 
-    def _drain_once(self) -> None:
-        commands, ticks, events = self.engine.drain()
-        if len(commands):
-            self._publish_commands(commands, ticks)
-        if events:
-            self._log_events(events)
-
-    def _publish_commands(self, commands: np.ndarray, ticks: np.ndarray) -> None:
+    def _drain_log(self) -> None:
         rec = self.recorder
         assert rec is not None
-        put = self._pub_cmd.put
-        enc = protocol.encode_platform_command
-        col = TICK_INDEX
-        payloads: list[bytes] = []
-        pub_ns: list[int] = []
-        t_state, t_tick, t_seq = col["state"], col["tick"], col["input_seq"]
-        act, act_payloads = self._act, []
-        if act is not None:
-            commands, held = act.prepare(commands)
-            if held:
-                self._actuator_fault(held)
-        for k, (row, tick) in enumerate(zip(commands.tolist(), ticks.tolist(), strict=True)):
-            self._cmd_seq += 1
-            stamp_ns = time.time_ns()
-            data = enc(
-                int(tick[t_state]), self._cmd_seq, int(tick[t_tick]), stamp_ns,
-                int(tick[t_seq]), row,
-            )  # fmt: skip
-            put(data)
-            if act is not None:
-                act_payloads.append(act.put(k, self._cmd_seq, int(tick[t_tick]), stamp_ns))
-            pub_ns.append(time.monotonic_ns())
-            payloads.append(data)
-        # logging happens after every command of this batch is out
-        rec.put_many("/platform/command", pub_ns, payloads)
-        if act_payloads:
-            rec.put_many("/platform/actuators", pub_ns, act_payloads)
-        rows = ticks.tolist()
-        rec.put_many(
-            "/tick",
-            [int(t[col["start_ns"]]) for t in rows],
-            [encode_tick(t, p) for t, p in zip(rows, pub_ns, strict=True)],
-        )
-
-    def _actuator_fault(self, held: list[str]) -> None:
-        """Commands were held safe: log why, and latch fault (an e-stop request)."""
-        self._event("fault", what="actuator_limit", held=len(held), first=held[:3])
-        with contextlib.suppress(McaError):
-            self.engine.request("estop")
-
-    def _log_events(self, events: list[dict[str, Any]]) -> None:
-        rec = self.recorder
-        assert rec is not None
-        times: list[int] = []
-        motions: list[bytes] = []
-        for ev in events:
-            kind = ev.get("kind", "")
-            if kind == "input":
-                seq = int(ev["seq"])
-                receive_ns = int(ev["receive_ns"])
-                stamp_ns, values = self._take_pushed(seq, float(ev["t_sender_s"]))
-                reason = ev.get("reason")
-                motions.append(
-                    protocol.encode_received_motion(
-                        _VERDICT_CODES.get(reason, 3), seq, stamp_ns, receive_ns,
-                        int(ev["tick"]), values[:3], values[3:6],
-                    )
-                )  # fmt: skip
-                times.append(receive_ns)
-                if reason is not None:
-                    rec.put_json(
-                        "/input/rejected",
-                        receive_ns,
-                        {"seq": seq, "reason": str(reason), "receive_ns": receive_ns,
-                         "tick": int(ev["tick"]), "values": [repr(v) for v in values]},
-                    )  # fmt: skip
-            else:
-                if kind == "request":
-                    self._settle(ev)
-                rec.put_json("/events", time.monotonic_ns(), ev)
-        if motions:
-            rec.put_many("/vehicle/motion", times, motions)
-
-    def _take_pushed(self, seq: int, t_sender_s: float) -> tuple[int, list[float]]:
-        """The stamp and values of the pushed sample the core reports on (FIFO order)."""
-        while self._pushed:
-            p_seq, stamp_ns, values = self._pushed.popleft()
-            if p_seq == seq:
-                return stamp_ns, values
-        return round(t_sender_s * 1e9), [float("nan")] * 6  # not expected
+        for topic, times_ns, publish_ns, datas in self.link.drain_log():
+            rec.put_many(topic, times_ns, datas, publish_ns)
 
     def _status(self) -> dict[str, Any]:
         st = dict(self.engine.status())
-        st["rejected_malformed"] = self._rejected_malformed
-        st["dropped_queue_full"] = self._dropped_full
-        st["commands_published"] = self._cmd_seq
-        if self._guard is not None:
-            st["actuator_commands_held"] = self._guard.held
+        link = dict(self.link.status())
+        dropped = link.pop("log_dropped")
+        st.update(link)
+        st["log_dropped"] = sum(dropped.values())
+        st["recorder_dropped"] = self.recorder.stats.dropped if self.recorder else 0
         st["rig"] = self.cfg.service.rig
         st["io_realtime"] = self.realtime
         st["memory"] = self.memory
+        if st["log_dropped"] > self._log_dropped_seen:
+            self._event("log_dropped", records=st["log_dropped"], by_topic=dropped)
+            self._log_dropped_seen = st["log_dropped"]
         return st
 
     def _publish_status(self) -> None:
-        st = self._status()
-        data = json.dumps(st, separators=(",", ":"), default=str)
-        self._pub_status.put(data)
+        data = json.dumps(self._status(), separators=(",", ":"), default=str)
+        with contextlib.suppress(McaError):  # the session is closing
+            self.link.put_status(data)
         assert self.recorder is not None
         self.recorder.put("/status", time.monotonic_ns(), data.encode())
-
-    # ---- queryables (zenoh threads) ------------------------------------------------------
 
     def _event(self, kind: str, **fields: Any) -> None:
         if self.recorder is not None:
@@ -401,68 +267,55 @@ class Server:
                                                  **fields}
             )  # fmt: skip
 
-    def _settle(self, ev: dict[str, Any]) -> None:
-        for pending in list(self._verdicts):
-            if pending.request == ev.get("request"):
-                self._verdicts.remove(pending)
-                pending.accepted = bool(ev.get("accepted"))
-                pending.tick = int(ev.get("tick", -1))
-                pending.done.set()
-                return
+    # ---- control plane -----------------------------------------------------------------
 
-    def _on_control(self, query: zenoh.Query) -> None:
-        req = _request_of(query)
+    def _control_loop(self) -> None:
+        while not self._stop.is_set():
+            query = self.link.next_query(_POLL_S * 5)
+            if query is None:
+                continue
+            with contextlib.suppress(McaError):  # the querier went away
+                if query.kind == "config":
+                    query.reply(json.dumps(self.config_document()))
+                else:
+                    self._on_control(query)
+
+    def _on_control(self, query: Any) -> None:
+        req = query.request
         if req not in CONTROL_REQUESTS:
             query.reply_err(
                 json.dumps({"ok": False, "error": f"unknown request {req!r}; use one of "
                             + ", ".join(CONTROL_REQUESTS)})
             )  # fmt: skip
             return
-        pending = _PendingRequest(req)
-        self._verdicts.append(pending)
         try:
-            self.engine.request(req)
-        except Exception as exc:  # queue full / engine stopped and transition invalid
-            self._verdicts.remove(pending)
+            accepted, tick = self.link.request(req, 1.0)  # applied at the next tick
+        except StateError as exc:  # queue full / no verdict in time
             self._event("control", request=req, ok=False, error=str(exc))
             query.reply_err(json.dumps({"ok": False, "request": req, "error": str(exc)}))
             return
-        # the core applies it at the next tick; its verdict arrives through drain()
-        if not pending.done.wait(1.0):
-            query.reply_err(json.dumps({"ok": False, "request": req, "error": "no verdict in 1 s"}))
-            return
         state = self.engine.state
-        self._event("control", request=req, ok=pending.accepted, tick=pending.tick)
-        if pending.accepted:
-            query.reply(
-                self.keys.control,
-                json.dumps({"ok": True, "request": req, "tick": pending.tick, "state": state}),
-            )
+        self._event("control", request=req, ok=accepted, tick=tick)
+        if accepted:
+            query.reply(json.dumps({"ok": True, "request": req, "tick": tick, "state": state}))
         else:
             query.reply_err(
-                json.dumps({"ok": False, "request": req, "tick": pending.tick, "state": state,
+                json.dumps({"ok": False, "request": req, "tick": tick, "state": state,
                             "error": f"'{req}' is not allowed in state '{state}'"})
             )  # fmt: skip
 
-    def _on_config(self, query: zenoh.Query) -> None:
-        query.reply(self.keys.config, json.dumps(self.config_document()))
-
-
-class _PendingRequest:
-    def __init__(self, request: str) -> None:
-        self.request = request
-        self.done = threading.Event()
-        self.accepted = False
-        self.tick = -1
-
-
-def _request_of(query: zenoh.Query) -> str:
-    payload = query.payload
-    if payload is not None and len(payload):
-        return payload.to_string().strip().lower()
-    params = query.parameters
-    value = params.get("request") or params.get("cmd") or ""
-    return value.strip().lower()
+    def hold_gil(self, ms: float) -> None:
+        """Test hook: a Python busy loop that keeps the GIL for ``ms`` (logged as an event)."""
+        old = sys.getswitchinterval()
+        sys.setswitchinterval(max(1.0, ms / 1e3 * 2))  # no other Python thread runs meanwhile
+        t0_ns, wall0_ns = time.monotonic_ns(), time.time_ns()
+        end_ns = t0_ns + int(ms * 1e6)
+        while time.monotonic_ns() < end_ns:
+            pass
+        t1_ns, wall1_ns = time.monotonic_ns(), time.time_ns()
+        sys.setswitchinterval(old)
+        self._event("gil_held", start_ns=t0_ns, end_ns=t1_ns, start_unix_ns=wall0_ns,
+                    end_unix_ns=wall1_ns)  # fmt: skip
 
 
 def serve(cfg: Config, options: ServerOptions, *, ready: Callable[[Server], None] | None = None,
@@ -479,6 +332,9 @@ def serve(cfg: Config, options: ServerOptions, *, ready: Callable[[Server], None
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, _on_signal)
         signal.signal(signal.SIGTERM, _on_signal)
+        hold_ms = os.environ.get(DEBUG_HOLD_GIL_ENV)
+        if hold_ms:
+            signal.signal(signal.SIGUSR1, lambda *_: server.hold_gil(float(hold_ms)))
     server.start()
     try:
         if ready is not None:
