@@ -123,11 +123,13 @@ SUPERVISOR = {
 }
 ENGINE = {
     "tick_rate_hz": Key(1000.0, 10.0, 10000.0, "Hz", "online tick rate"),
-    "spin_us": Key(100.0, 0.0, 5000.0, "us", "busy-wait before each deadline"),
-    "realtime_priority": Key(0, 0, 99, "", "SCHED_FIFO priority, 0 = off", integer=True),
+    "spin_us": Key(0.0, 0.0, 5000.0, "us", "busy-wait before each deadline (costs CPU)"),
+    "realtime_priority": Key(
+        50, 0, 99, "", "SCHED_FIFO of the tick (I/O threads one less), 0 = off", integer=True
+    ),
     "phase_lock": Key(1, 0, 1, "", "1 = lock the tick phase to the input arrivals", integer=True),
     "phase_target_us": Key(
-        300.0, 10.0, 900.0, "us", "locked: inputs arrive this long before the tick starts"
+        50.0, 10.0, 900.0, "us", "locked: inputs arrive this long before the tick starts"
     ),
     "input_wait_us": Key(
         300.0, 0.0, 900.0, "us", "a tick holds its start at most this long for a due, late input"
