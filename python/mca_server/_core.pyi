@@ -253,18 +253,20 @@ class Cueing:
 @final
 class Engine:
     """The real-time tick thread (Rust, GIL-free): absolute deadlines, sleep then spin the
-    last ``spin_us``, optional SCHED_FIFO (``realtime_priority`` 1..99; failure is reported
-    in ``status()``, not raised). Inputs, requests, records and events cross in bounded
+    last ``spin_us`` (default 0: no spin), optional SCHED_FIFO (``realtime_priority`` 1..99,
+    default 0 here, 50 in the server's config; failure is reported in ``status()``, not
+    raised). Inputs, requests, records and events cross in bounded
     lock-free queues of ``queue_capacity``; the tick never blocks or allocates.
 
     ``phase_lock=True``: the grid slews by at most 20 µs per tick until the latest input
-    arrives ``phase_target_us`` (default 300 µs; ConfigError unless below the period) before
+    arrives ``phase_target_us`` (default 50 µs; ConfigError unless below the period) before
     the tick deadline (circular mean of deadline − receive time over ~16 inputs); without
     inputs for 100 ticks it holds the grid. State in ``status()``.
 
     ``input_wait_us`` (default 300 µs; 0 = off; ConfigError unless below the period): while
     inputs come at the tick rate (at least 15 samples over the last 16 ticks), a tick that
-    finds none queued at its deadline spins until one arrives, at most this long, then runs
+    finds none queued at its deadline sleeps until one is pushed (the push wakes it) or this
+    long has passed, then runs
     (its start, hence its lateness, includes the wait; the grid does not move). A stopped
     sender costs two waits. Counted in ``status()`` (``input_waits``,
     ``input_wait_timeouts``)."""
@@ -274,12 +276,12 @@ class Engine:
         table_path: str | PathLike[str],
         algorithm: str = "mpc",
         tick_rate_hz: float = 1000.0,
-        spin_us: float = 100.0,
+        spin_us: float = 0.0,
         realtime_priority: int = 0,
         queue_capacity: int = 65536,
         supervised: bool = True,
         phase_lock: bool = True,
-        phase_target_us: float = 300.0,
+        phase_target_us: float = 50.0,
         input_wait_us: float = 300.0,
     ) -> Self: ...
     def start(self) -> None:

@@ -230,14 +230,14 @@ impl Plane {
         match event {
             EngineEvent::Input {
                 seq,
-                t_sender_s,
                 receive_ns,
                 tick,
                 verdict,
+                ..
             } => {
                 let m = self.take_pushed(seq, receive_ns).unwrap_or(VehicleMotion {
                     seq,
-                    stamp_ns: (t_sender_s * 1e9).round() as i64,
+                    stamp_ns: 0, // not expected: every pushed sample is paired
                     specific_force_m_s2: [f64::NAN; 3],
                     angular_rate_rad_s: [f64::NAN; 3],
                 });

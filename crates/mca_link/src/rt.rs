@@ -1,19 +1,10 @@
-//! SCHED_FIFO for the data-plane threads: the calling thread, or other threads of this
-//! process by their kernel thread id. Each function is one libc call.
-#![allow(unsafe_code)] // reason: libc FFI (pthread_setschedparam, sched_setscheduler, gettid); arguments are valid locals.
+//! SCHED_FIFO for the data-plane threads: the calling thread (as the core's tick thread),
+//! or other threads of this process by their kernel thread id (one libc call each).
+#![allow(unsafe_code)] // reason: libc FFI (sched_setscheduler, gettid); arguments are valid locals.
 
 /// SCHED_FIFO at `priority` for the calling thread; Err(errno) when not permitted.
 pub fn raise_current(priority: i32) -> Result<(), i32> {
-    let param = libc::sched_param {
-        sched_priority: priority,
-    };
-    // SAFETY: pthread_self() is the calling thread; `param` is a valid sched_param.
-    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(rc)
-    }
+    mca_core::engine::set_fifo_priority(priority)
 }
 
 /// SCHED_FIFO at `priority` for the thread `tid` of this process; Err(errno) when refused.

@@ -2,35 +2,23 @@
 //! platform and operator: inputs reach the engine, every tick's command reaches the
 //! platform gap-free, control queries go through the inbox, a full inbox refuses at once.
 
+mod common;
+
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use mca_core::cueing::{Algorithm, Cueing};
 use mca_core::engine::{Engine, EngineConfig};
 use mca_core::supervisor::ControlRequest;
-use mca_core::table::Table;
 use mca_link::queries::QueryKind;
 use mca_link::wire::{self, VehicleMotion};
 use mca_link::{Link, LinkConfig};
 use zenoh::Wait;
 
 fn engine() -> Arc<Engine> {
-    let table = Table {
-        format_minor: 0,
-        producer: "test".into(),
-        config_hash: [0; 32],
-        config: serde_json::from_str(include_str!(
-            "../../mca_core/tests/data/default_config.json"
-        ))
-        .expect("fixture parses"),
-        axes: Vec::new(),
-    };
-    let cueing = Cueing::new(&table, Algorithm::ClassicalWashout, 1e-3, true).expect("cueing");
-    let config = EngineConfig {
+    common::engine(EngineConfig {
         phase_lock: false,
         ..EngineConfig::default()
-    };
-    Arc::new(Engine::new(cueing, config).expect("engine"))
+    })
 }
 
 fn free_port() -> u16 {

@@ -1,37 +1,25 @@
 //! The data plane's accounting without a network: the real engine (washout cueing on the
 //! core's test config), payloads through `Plane::ingest`, records through `pump_once`.
 
+mod common;
+
 use std::sync::Arc;
 use std::time::Duration;
 
-use mca_core::cueing::{Algorithm, Cueing};
 use mca_core::engine::{monotonic_ns, Engine, EngineConfig};
 use mca_core::supervisor::ControlRequest;
-use mca_core::table::Table;
 use mca_link::plane::Plane;
 use mca_link::records::{LogRecord, Topic};
 use mca_link::wire::{self, VehicleMotion};
 
 fn engine(queue_capacity: usize) -> Arc<Engine> {
-    let table = Table {
-        format_minor: 0,
-        producer: "test".into(),
-        config_hash: [0; 32],
-        config: serde_json::from_str(include_str!(
-            "../../mca_core/tests/data/default_config.json"
-        ))
-        .expect("fixture parses"),
-        axes: Vec::new(),
-    };
-    let cueing = Cueing::new(&table, Algorithm::ClassicalWashout, 1e-3, true).expect("cueing");
-    let config = EngineConfig {
+    common::engine(EngineConfig {
         queue_capacity,
         phase_lock: false,
         spin_us: 0.0,
         input_wait_ns: 0,
         ..EngineConfig::default()
-    };
-    Arc::new(Engine::new(cueing, config).expect("engine"))
+    })
 }
 
 fn motion(seq: u64, fx: f64) -> [u8; wire::VEHICLE_MOTION_SIZE] {

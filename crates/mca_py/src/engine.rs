@@ -33,9 +33,9 @@ impl PyEngine {
 #[pymethods]
 impl PyEngine {
     #[new]
-    #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, spin_us = 100.0,
+    #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, spin_us = 0.0,
                         realtime_priority = 0, queue_capacity = 65536, supervised = true,
-                        phase_lock = true, phase_target_us = 300.0, input_wait_us = 300.0))]
+                        phase_lock = true, phase_target_us = 50.0, input_wait_us = 300.0))]
     #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         table_path: PathBuf,

@@ -189,6 +189,7 @@ impl Engine {
                 .fetch_add(1, Ordering::Relaxed);
             return false;
         }
+        self.shared.wake_tick(); // a tick holding its start for this input
         true
     }
 

@@ -5,8 +5,8 @@
 //! jitter on the sender's side) would otherwise wait a whole period for the next tick, the
 //! dominant term of the input→command latency tail. So when the input stream runs at the
 //! tick rate — the last [`WINDOW`] ticks took at least `WINDOW − 1` samples between them —
-//! and nothing is queued at the deadline, the tick spins until a sample arrives or `wait_ns`
-//! after the deadline passes, whichever is first, then runs as usual.
+//! and nothing is queued at the deadline, the tick waits (parked, woken by the push) until a
+//! sample arrives or `wait_ns` after the deadline passes, whichever is first, then runs as usual.
 //!
 //! Bounds: the tick starts at most `wait_ns` (< one period) after its deadline, so no tick is
 //! skipped and the grid is unchanged (the next deadline is where it was). A stopped sender
@@ -59,14 +59,17 @@ impl InputWait {
             .then(|| deadline_ns.saturating_add(self.wait_ns))
     }
 
-    /// Spin until `ready()` or `until_ns` (read with `now()`); returns the outcome and the
-    /// last clock reading. `start_ns` is the clock at the deadline.
+    /// Wait until `ready()` or `until_ns` (read with `now()`), calling `pause(until_ns)`
+    /// between checks (the engine parks the thread there until a push wakes it, so the wait
+    /// costs no CPU); returns the outcome and the last clock reading. `start_ns` is the
+    /// clock at the deadline.
     pub fn wait(
         &self,
         deadline_ns: u64,
         start_ns: u64,
         ready: impl Fn() -> bool,
         now: impl Fn() -> u64,
+        pause: impl Fn(u64),
     ) -> (WaitOutcome, u64) {
         let Some(until_ns) = self.until_ns(deadline_ns) else {
             return (WaitOutcome::NoWait, start_ns);
@@ -79,7 +82,7 @@ impl InputWait {
             if ready() {
                 return (WaitOutcome::Arrived, now());
             }
-            std::hint::spin_loop();
+            pause(until_ns);
             t_ns = now();
         }
         (WaitOutcome::TimedOut, t_ns)
@@ -145,16 +148,16 @@ mod tests {
     fn a_queued_sample_or_a_late_tick_does_not_wait() {
         let w = armed(300);
         assert_eq!(
-            w.wait(1000, 1000, || true, || 1000),
+            w.wait(1000, 1000, || true, || 1000, |_| {}),
             (WaitOutcome::NoWait, 1000)
         );
         assert_eq!(
-            w.wait(1000, 1300, || false, || 1300),
+            w.wait(1000, 1300, || false, || 1300, |_| {}),
             (WaitOutcome::NoWait, 1300)
         );
         let unarmed = InputWait::new(300);
         assert_eq!(
-            unarmed.wait(1000, 1000, || false, || 1000),
+            unarmed.wait(1000, 1000, || false, || 1000, |_| {}),
             (WaitOutcome::NoWait, 1000)
         );
     }
@@ -168,12 +171,12 @@ mod tests {
             clock.get()
         };
         // the sample shows up at t = 1100
-        let (outcome, t) = w.wait(1000, 1000, || clock.get() >= 1100, tick);
+        let (outcome, t) = w.wait(1000, 1000, || clock.get() >= 1100, tick, |_| {});
         assert_eq!(outcome, WaitOutcome::Arrived);
         assert!((1100..=1110).contains(&t), "{t}");
         // no sample: the wait ends at the bound, never later than one clock step past it
         clock.set(1000);
-        let (outcome, t) = w.wait(1000, 1000, || false, tick);
+        let (outcome, t) = w.wait(1000, 1000, || false, tick, |_| {});
         assert_eq!(outcome, WaitOutcome::TimedOut);
         assert!((1300..1310).contains(&t), "{t}");
     }

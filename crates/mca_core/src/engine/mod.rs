@@ -48,6 +48,8 @@ mod shared;
 mod tick_loop;
 
 pub use api::Engine;
+/// SCHED_FIFO for the calling thread, as the tick thread sets it (the data plane's threads too).
+pub use os::set_fifo_priority;
 pub use phase::PhaseLockState;
 pub use shared::{EngineStatus, RealtimeStatus};
 
@@ -85,7 +87,7 @@ impl Default for EngineConfig {
     fn default() -> Self {
         EngineConfig {
             tick_rate_hz: 1000.0,
-            spin_us: 100.0,
+            spin_us: 0.0,
             realtime_priority: 0,
             queue_capacity: 65536,
             phase_lock: true,

@@ -18,7 +18,7 @@
 
 /// Where the lock puts the latest sample by default: this long before the tick deadline (ns),
 /// the config's `engine.phase_target_us` default (`mca_server/config.py`).
-pub const DEFAULT_TARGET_LEAD_NS: u64 = 300_000;
+pub const DEFAULT_TARGET_LEAD_NS: u64 = 50_000;
 /// Largest grid move per tick made by the lock (ns).
 pub const MAX_SLEW_NS: i64 = 20_000;
 /// Within this of the target the lock reports `Locked` and stops slewing (ns).

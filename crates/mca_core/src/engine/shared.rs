@@ -133,6 +133,8 @@ pub(super) struct Shared {
     pub queues: Queues,
     pub control: Control,
     pub wakeup: Wakeup,
+    /// The tick thread, parked while it holds its start for a late input.
+    pub input_wake: Wakeup,
     pub counters: TickCounters,
     pub drops: Drops,
     pub phase: PhaseShared,
@@ -175,6 +177,11 @@ impl Shared {
                 realtime: AtomicI32::new(RT_PENDING),
             },
             wakeup: Wakeup {
+                waiting: AtomicBool::new(false),
+                waiter: Mutex::new(None),
+                wait_lock: Mutex::new(()),
+            },
+            input_wake: Wakeup {
                 waiting: AtomicBool::new(false),
                 waiter: Mutex::new(None),
                 wait_lock: Mutex::new(()),
@@ -224,6 +231,38 @@ impl Shared {
             // A failed try_lock means the consumer is registering: it re-checks the queue
             // after its fence, so the record is seen without the unpark.
         }
+    }
+
+    /// The calling thread is the tick thread ([`Shared::park_tick_until`] parks it).
+    pub fn register_tick_thread(&self) {
+        *lock(&self.input_wake.waiter) = Some(std::thread::current());
+    }
+
+    /// Wake the tick thread if it holds its start for an input (after a push). Never blocks.
+    pub fn wake_tick(&self) {
+        fence(Ordering::SeqCst);
+        if self.input_wake.waiting.load(Ordering::SeqCst) {
+            if let Ok(guard) = self.input_wake.waiter.try_lock() {
+                if let Some(thread) = guard.as_ref() {
+                    thread.unpark();
+                }
+            }
+        }
+    }
+
+    /// On the tick thread: sleep until `ready()` may have changed (a push woke it) or until
+    /// `until_ns`, whichever is first; the same store-buffering handshake as [`Shared::notify`],
+    /// so a push between the check and the park is never missed.
+    pub fn park_tick_until(&self, until_ns: u64, ready: &impl Fn() -> bool) {
+        self.input_wake.waiting.store(true, Ordering::SeqCst);
+        fence(Ordering::SeqCst);
+        if !ready() {
+            let now_ns = super::os::monotonic_ns();
+            if now_ns < until_ns {
+                std::thread::park_timeout(std::time::Duration::from_nanos(until_ns - now_ns));
+            }
+        }
+        self.input_wake.waiting.store(false, Ordering::SeqCst);
     }
 
     /// Record the outcome of the SCHED_FIFO request (`Err(errno)` when refused).

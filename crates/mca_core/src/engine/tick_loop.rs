@@ -193,6 +193,7 @@ pub(super) fn tick_loop(
         shared.set_realtime(false, Ok(()));
     }
 
+    shared.register_tick_thread();
     let mut command = PlatformCommand::default();
     let mut tick = first_tick;
     let mut grid = Grid {
@@ -212,12 +213,11 @@ pub(super) fn tick_loop(
     while !shared.control.stop.load(Ordering::Acquire) {
         let deadline_ns = grid.deadline_ns();
         let start_ns = reach_deadline(&cueing, deadline_ns, spin_ns);
-        let (waited, start_ns) = wait.wait(
-            deadline_ns,
-            start_ns,
-            || !queues.inputs.is_empty() || shared.control.stop.load(Ordering::Relaxed),
-            os::monotonic_ns,
-        );
+        let ready = || !queues.inputs.is_empty() || shared.control.stop.load(Ordering::Relaxed);
+        let (waited, start_ns) =
+            wait.wait(deadline_ns, start_ns, ready, os::monotonic_ns, |until| {
+                shared.park_tick_until(until, &ready)
+            });
         count_wait(shared, waited);
 
         // Requests, then the inputs present now, in order (a flooding producer cannot
