@@ -2,10 +2,10 @@
 
     python tools/probe_bench.py [--runs 3] [--drive double_lane_change] [--out out/probe]
 
-Starts ``mca serve`` (default config, its cached table, realtime priority 0 as a new user
-runs it) on a free loopback port, then runs ``mca probe --json --log`` as a process of its
-own, ``--runs`` times in each condition below. ``--server-python PY`` runs the server with
-another interpreter, i.e. another install of mca (the baseline, measured in the same run
+Starts ``mca serve`` (default config as a new user runs it, its cached table) on a free
+loopback port, then runs ``mca probe --json --log`` as a process of its own, ``--runs``
+times in each condition below. ``--server-python PY`` runs the server with another
+interpreter, i.e. another install of mca (the baseline, measured in the same run
 with the same probe).
 
 - ``quiet``: nothing else started by this tool;

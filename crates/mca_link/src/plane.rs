@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use crossbeam_queue::ArrayQueue;
 use mca_core::engine::{monotonic_ns, Engine, EngineEvent, TickRecord};
-use mca_core::supervisor::ControlRequest;
+use mca_core::supervisor::{ControlRequest, TransitionCause};
 use serde_json::json;
 
 use crate::names;
@@ -288,14 +288,20 @@ impl Plane {
                             "accepted": accepted, "time_ns": now}),
                 );
             }
-            EngineEvent::State { tick, from, to } => {
+            EngineEvent::State {
+                tick,
+                from,
+                to,
+                cause,
+            } => {
                 let now = monotonic_ns();
-                self.log_json(
-                    Topic::Events,
-                    now,
-                    &json!({"kind": "state", "tick": tick, "from": names::state(from),
-                            "to": names::state(to), "time_ns": now}),
-                );
+                let mut ev = json!({"kind": "state", "tick": tick, "from": names::state(from),
+                                    "to": names::state(to), "reason": cause.to_string(),
+                                    "time_ns": now});
+                if let TransitionCause::StaleInput { input_age_s } = cause {
+                    ev["input_age_ms"] = json!(input_age_s * 1e3);
+                }
+                self.log_json(Topic::Events, now, &ev);
             }
         }
     }
