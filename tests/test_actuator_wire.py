@@ -5,13 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from mca_server.config import Config
 from mca_server.errors import ProtocolError
-from mca_server.kinematics.guard import ActuatorGuard
 from mca_server.log.decode import DecoderFactory, cdr_decoder
 from mca_server.log.recorder import Recorder
 from mca_server.wire import protocol
@@ -77,29 +74,3 @@ def test_the_mcap_channel_decodes_with_the_ros2_decoder(tmp_path: Path) -> None:
             seen.append(decoded)
     assert [d["seq"] for d in seen] == list(range(1, 51))
     assert seen[0]["length"] == LENGTHS and seen[-1]["length_rate"] == RATES
-
-
-def test_the_guard_holds_commands_outside_the_strokes(hexapod_config: Config) -> None:
-    guard = ActuatorGuard(hexapod_config)
-    commands = np.zeros((5, 19))
-    commands[:, 0] = np.arange(5) * 1e-3
-    commands[1, 3] = 0.05  # heave 5 cm: inside
-    commands[1, 9] = 0.1  # vz
-    commands[2, 3] = 0.6  # heave 60 cm: out of the stroke
-    commands[3, 4] = np.nan  # not finite
-    safe, lengths, rates, reasons = guard.check(commands)
-    assert guard.held == 2 and len(reasons) == 2
-    assert "actuator" in reasons[0] and "t=0.002 s" in reasons[0]
-    assert safe[2, 3] == 0.05 and safe[2, 9] == 0.0  # held at the last safe pose, at rest
-    assert safe[2, 0] == commands[2, 0]
-    assert np.all(np.isfinite(safe)) and safe[3, 3] == 0.05
-    assert lengths.max() <= guard.length_max_m and lengths.min() >= guard.length_min_m
-    assert np.abs(rates).max() <= guard.velocity_m_s
-    np.testing.assert_array_equal(safe[[0, 1, 4]], commands[[0, 1, 4]])
-
-
-@pytest.fixture
-def hexapod_config() -> Config:
-    from mca_server import config
-
-    return config.load(Path(__file__).resolve().parents[1] / "examples" / "hexapod.toml")

@@ -168,6 +168,7 @@ def test_commands_stay_on_the_1khz_grid_while_the_gil_is_held(tmp_path: Path) ->
     changes = np.flatnonzero(np.diff(seq) > 0)
     assert len(changes) and np.max(np.diff(np.r_[0, changes, len(seq) - 1])) < 20
 
+
 def test_struct_sizes_are_the_documented_ones() -> None:
     assert struct.calcsize("<4sBB6xQQqQ19d") == len(
         _core.encode_platform_command(0, 0, 0, 0, 0, [0.0] * 19)

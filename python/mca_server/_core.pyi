@@ -369,6 +369,7 @@ class Hexapod:
         self, pose_half: Sequence[float], rate_half: Sequence[float]
     ) -> tuple[float, float]:
         """(sound upper bound, largest found) of the actuator speed over the box, m/s."""
+
 @final
 class Query:
     """A ``control`` or ``config`` query waiting for its answer (``Link.next_query``).
@@ -396,7 +397,11 @@ class Link:
     BLOCK, REAL_TIME) and queues the log records. ``io_priority`` > 0: SCHED_FIFO for that
     thread and for every thread of the process now but ``keep_tids`` and the caller.
     At most ``log_capacity`` per-tick records wait for ``drain_log``; more are dropped and
-    counted (``status()["log_dropped"]``). Nothing here takes the GIL on the data path."""
+    counted (``status()["log_dropped"]``). With ``hexapod``, every command passes its runtime
+    guard (a set-point outside the strokes or speed is held at the last safe command at rest,
+    counted in ``status()["actuator_commands_held"]``, logged as a ``fault`` event and
+    latches fault) and its ``ActuatorCommand`` is put on ``<prefix>/<rig>/platform/actuators``
+    and logged. Nothing here takes the GIL on the data path."""
 
     def __new__(
         cls,
@@ -408,6 +413,7 @@ class Link:
         keep_tids: Sequence[int] = ...,
         log_capacity: int = 262144,
         query_capacity: int = 64,
+        hexapod: Hexapod | None = None,
     ) -> Self: ...
     def start(self) -> None:
         """Start the publisher thread and declare the liveliness token ``<prefix>/<rig>/alive``."""
@@ -432,7 +438,8 @@ class Link:
         """``rejected_malformed``, ``dropped_queue_full``, ``commands_published``,
         ``put_errors``, ``max_put_us``, ``max_publish_delay_us`` (tick end → put returned),
         ``log_dropped`` (topic → count), ``log_pending``, ``queries_refused``,
-        ``io_priority``, ``io_threads_raised``, ``io_threads_refused``, ``io_refused_errno``."""
+        ``io_priority``, ``io_threads_raised``, ``io_threads_refused``, ``io_refused_errno``;
+        ``actuator_commands_held`` with a hexapod."""
 
 def encode_platform_command(
     state: int, seq: int, tick: int, stamp_ns: int, input_seq: int, row: Sequence[float]

@@ -5,6 +5,8 @@
 pub struct RigKeys {
     pub vehicle_motion: String,
     pub platform_command: String,
+    /// A hexapod's actuator set-points.
+    pub platform_actuators: String,
     pub status: String,
     pub control: String,
     pub config: String,
@@ -17,6 +19,7 @@ impl RigKeys {
         RigKeys {
             vehicle_motion: format!("{base}/vehicle/motion"),
             platform_command: format!("{base}/platform/command"),
+            platform_actuators: format!("{base}/platform/actuators"),
             status: format!("{base}/status"),
             control: format!("{base}/control"),
             config: format!("{base}/config"),

@@ -8,6 +8,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use mca_core::engine::{monotonic_ns, Engine};
+use mca_core::kinematics::ActuatorGuard;
 use zenoh::bytes::Encoding;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -16,7 +17,7 @@ use zenoh::query::Queryable;
 use zenoh::{Session, Wait};
 
 use crate::keys::RigKeys;
-use crate::plane::Plane;
+use crate::plane::{Outlet, Plane};
 use crate::queries::{QueryChannel, QueryKind};
 use crate::rt;
 
@@ -38,6 +39,8 @@ pub struct LinkConfig {
     pub log_capacity: usize,
     /// Control/config queries that may wait for the control plane.
     pub query_capacity: usize,
+    /// A hexapod's runtime guard: commands pass it, actuator set-points are published.
+    pub guard: Option<ActuatorGuard>,
 }
 
 /// An error of the session or of a declaration, with zenoh's text.
@@ -76,6 +79,7 @@ pub struct Link {
     keys: RigKeys,
     session: Session,
     command_pub: Mutex<Option<Publisher<'static>>>,
+    actuators_pub: Mutex<Option<Publisher<'static>>>,
     status_pub: Publisher<'static>,
     subscriber: Mutex<Option<Subscriber<()>>>,
     queryables: Mutex<Vec<Queryable<()>>>,
@@ -96,15 +100,27 @@ impl Link {
             .map_err(err("cannot open the zenoh session"))?;
         let keys = RigKeys::new(&cfg.prefix, &cfg.rig);
         let capacity = engine.config().queue_capacity;
-        let plane = Arc::new(Plane::new(engine, capacity, cfg.log_capacity));
-        let command_pub = session
-            .declare_publisher(keys.platform_command.clone())
-            .encoding(Encoding::from("application/cdr"))
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::RealTime)
-            .express(true)
-            .wait()
-            .map_err(err("cannot declare the command publisher"))?;
+        let mut plane = Plane::new(engine, capacity, cfg.log_capacity);
+        let hot = |key: &str| {
+            session
+                .declare_publisher(key.to_owned())
+                .encoding(Encoding::from("application/cdr"))
+                .congestion_control(CongestionControl::Block)
+                .priority(Priority::RealTime)
+                .express(true)
+                .wait()
+        };
+        let command_pub =
+            hot(&keys.platform_command).map_err(err("cannot declare the command publisher"))?;
+        let mut actuators_pub = None;
+        if let Some(guard) = &cfg.guard {
+            plane = plane.with_guard(guard.clone());
+            actuators_pub = Some(
+                hot(&keys.platform_actuators)
+                    .map_err(err("cannot declare the actuator publisher"))?,
+            );
+        }
+        let plane = Arc::new(plane);
         let status_pub = session
             .declare_publisher(keys.status.clone())
             .encoding(Encoding::APPLICATION_JSON)
@@ -140,6 +156,7 @@ impl Link {
             keys,
             session,
             command_pub: Mutex::new(Some(command_pub)),
+            actuators_pub: Mutex::new(actuators_pub),
             status_pub,
             subscriber: Mutex::new(Some(subscriber)),
             queryables: Mutex::new(queryables),
@@ -187,6 +204,7 @@ impl Link {
         let Some(publisher) = lock(&self.command_pub).take() else {
             return Err(LinkError("the link was stopped; open a new one".into()));
         };
+        let actuators = lock(&self.actuators_pub).take();
         let plane = Arc::clone(&self.plane);
         let priority = self.io_priority;
         let (tx, rx) = std::sync::mpsc::channel();
@@ -199,9 +217,19 @@ impl Link {
                     0
                 };
                 let _ = tx.send(rt);
-                let mut put = |bytes: &[u8]| publisher.put(bytes.to_vec()).wait().is_ok();
+                let mut put = |outlet: Outlet, bytes: &[u8]| {
+                    let to = match (outlet, &actuators) {
+                        (Outlet::Command, _) => &publisher,
+                        (Outlet::Actuators, Some(p)) => p,
+                        (Outlet::Actuators, None) => return false,
+                    };
+                    to.put(bytes.to_vec()).wait().is_ok()
+                };
                 while plane.pump_once(PUMP_WAIT, &mut put) {}
                 let _ = publisher.undeclare().wait();
+                if let Some(p) = actuators {
+                    let _ = p.undeclare().wait();
+                }
             })
             .map_err(|e| LinkError(format!("cannot start the publisher thread: {e}")))?;
         if let Ok(errno) = rx.recv() {

@@ -1,7 +1,8 @@
 //! The data plane between Zenoh and the engine, without Zenoh types: what the subscriber's
 //! callback does with a payload ([`Plane::ingest`]) and what the publisher thread does with
-//! each tick's record and each engine event ([`Plane::pump_once`]). Kept apart from the
-//! session so that its accounting is tested without a network.
+//! each tick's record and each engine event ([`Plane::pump_once`]), including a hexapod's
+//! runtime guard and actuator set-points. Kept apart from the session so that its
+//! accounting is tested without a network.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -10,17 +11,34 @@ use std::time::Duration;
 
 use crossbeam_queue::ArrayQueue;
 use mca_core::engine::{monotonic_ns, Engine, EngineEvent, TickRecord};
+use mca_core::kinematics::{ActuatorGuard, Actuators, HeldCommand};
 use mca_core::supervisor::{ControlRequest, TransitionCause};
 use serde_json::json;
 
 use crate::names;
-use crate::records::{LogQueue, LogRecord, Topic};
+use crate::records::{LogQueue, LogRecord, Topic, TOPICS};
 use crate::wire::{self, CommandHeader, VehicleMotion};
 
 /// Most bytes of a malformed payload kept in its log record (hex).
 pub const MALFORMED_KEEP_BYTES: usize = 256;
 /// Verdicts kept for [`Plane::await_verdict`] (requests come one at a time).
 const VERDICT_CAPACITY: usize = 64;
+
+/// Where the publisher thread puts a payload.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outlet {
+    /// `<prefix>/<rig>/platform/command`.
+    Command,
+    /// `<prefix>/<rig>/platform/actuators` (a hexapod's).
+    Actuators,
+}
+
+/// A hexapod's set-points for one published command.
+struct SetPoints {
+    rails: u8,
+    actuators: Actuators,
+    rail: [f64; 4],
+}
 
 /// A control request's outcome as the tick applied it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -45,7 +63,9 @@ pub struct PlaneCounts {
     /// Longest wait from a tick's end to its command's publication (ns).
     pub max_publish_delay_ns: u64,
     /// Log records dropped because the recorder fell behind, per topic (records::TOPICS).
-    pub log_dropped: [u64; 5],
+    pub log_dropped: [u64; TOPICS.len()],
+    /// A hexapod's commands the runtime guard held safe (None: no hexapod).
+    pub actuators_held: Option<u64>,
 }
 
 /// State shared by the subscriber callback, the publisher thread and the control plane.
@@ -66,6 +86,10 @@ pub struct Plane {
     max_put_ns: AtomicU64,
     max_publish_delay_ns: AtomicU64,
     stop: AtomicBool,
+    /// A hexapod's runtime guard (only the publisher thread locks it).
+    guard: Option<Mutex<ActuatorGuard>>,
+    /// The guard is holding: the fault of this run of held commands was raised.
+    holding: AtomicBool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -109,7 +133,16 @@ impl Plane {
             max_put_ns: AtomicU64::new(0),
             max_publish_delay_ns: AtomicU64::new(0),
             stop: AtomicBool::new(false),
+            guard: None,
+            holding: AtomicBool::new(false),
         }
+    }
+
+    /// A hexapod's plane: every command passes `guard` before it is published, and its
+    /// actuator set-points are published and logged beside it.
+    pub fn with_guard(mut self, guard: ActuatorGuard) -> Plane {
+        self.guard = Some(Mutex::new(guard));
+        self
     }
 
     pub fn engine(&self) -> &Engine {
@@ -166,7 +199,7 @@ impl Plane {
 
     /// Wait up to `timeout` for the next tick, then publish every record with `put` and log
     /// every event. Returns false once stopped and everything produced was handled.
-    pub fn pump_once(&self, timeout: Duration, put: &mut dyn FnMut(&[u8]) -> bool) -> bool {
+    pub fn pump_once(&self, timeout: Duration, put: &mut dyn FnMut(Outlet, &[u8]) -> bool) -> bool {
         let stopping = self.stop.load(Ordering::Acquire) && !self.engine.is_running();
         self.engine.wait(timeout);
         while let Some(rec) = self.engine.pop_record() {
@@ -178,7 +211,48 @@ impl Plane {
         !stopping
     }
 
-    fn publish(&self, rec: &TickRecord, put: &mut dyn FnMut(&[u8]) -> bool) {
+    /// The command of `rec` as it may be published, and a hexapod's actuators for it.
+    fn guarded(&self, rec: &TickRecord) -> ([f64; 19], Option<SetPoints>) {
+        let mut row = rec.command.row;
+        let Some(guard) = &self.guard else {
+            return (row, None);
+        };
+        let mut g = lock(guard);
+        let mut actuators = Actuators::default();
+        let held = g.check(&mut row, &mut actuators);
+        let out = SetPoints {
+            rails: g.rails_bits(),
+            actuators,
+            rail: g.rail(&row),
+        };
+        let total = g.held();
+        drop(g);
+        match held {
+            Some(why) => self.on_held(&why, total),
+            None => self.holding.store(false, Ordering::Relaxed),
+        }
+        (row, Some(out))
+    }
+
+    /// A command was held safe: the first of a run logs a `fault` event and latches fault.
+    fn on_held(&self, why: &HeldCommand, total: u64) {
+        if self.holding.swap(true, Ordering::Relaxed) {
+            return;
+        }
+        let now = monotonic_ns();
+        self.log_json(
+            Topic::Events,
+            now,
+            &json!({"kind": "fault", "what": "actuator_limit", "held": total,
+                    "first": [why.to_string()], "time_ns": now}),
+        );
+        // a full request queue already holds requests the tick applies first; e-stop is
+        // asked again by the next held command of a new run
+        let _ = self.engine.request(ControlRequest::EStop);
+    }
+
+    fn publish(&self, rec: &TickRecord, put: &mut dyn FnMut(Outlet, &[u8]) -> bool) {
+        let (row, actuators) = self.guarded(rec);
         let seq = self.commands.fetch_add(1, Ordering::Relaxed) + 1;
         let stamp_ns = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -190,12 +264,24 @@ impl Plane {
             stamp_ns,
             input_seq: rec.info.input_seq,
         };
-        let bytes = wire::encode_platform_command(&header, &rec.command.row);
+        let bytes = wire::encode_platform_command(&header, &row);
         let before_ns = monotonic_ns();
-        if !put(&bytes) {
+        if !put(Outlet::Command, &bytes) {
             self.put_errors.fetch_add(1, Ordering::Relaxed);
         }
         let publish_ns = monotonic_ns();
+        if let Some(p) = actuators {
+            let bytes = wire::encode_actuator_command(p.rails, &header, &p.actuators, &p.rail);
+            if !put(Outlet::Actuators, &bytes) {
+                self.put_errors.fetch_add(1, Ordering::Relaxed);
+            }
+            self.log.push(LogRecord {
+                topic: Topic::PlatformActuators,
+                log_ns: publish_ns,
+                publish_ns,
+                data: bytes.to_vec(),
+            });
+        }
         self.max_put_ns
             .fetch_max(publish_ns - before_ns, Ordering::Relaxed);
         self.max_publish_delay_ns.fetch_max(
@@ -352,6 +438,7 @@ impl Plane {
             max_put_ns: self.max_put_ns.load(Ordering::Relaxed),
             max_publish_delay_ns: self.max_publish_delay_ns.load(Ordering::Relaxed),
             log_dropped: self.log.dropped(),
+            actuators_held: self.guard.as_ref().map(|g| lock(g).held()),
         }
     }
 }

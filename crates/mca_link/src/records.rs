@@ -20,17 +20,20 @@ pub enum Topic {
     Tick,
     /// JSON: a rejected or malformed sample.
     InputRejected,
-    /// JSON: a state change, a request and its verdict.
+    /// JSON: a state change, a request and its verdict, a fault.
     Events,
+    /// CDR `ActuatorCommand`, one per published command of a hexapod.
+    PlatformActuators,
 }
 
 /// Every topic, in the order of [`LogQueue::dropped`].
-pub const TOPICS: [Topic; 5] = [
+pub const TOPICS: [Topic; 6] = [
     Topic::VehicleMotion,
     Topic::PlatformCommand,
     Topic::Tick,
     Topic::InputRejected,
     Topic::Events,
+    Topic::PlatformActuators,
 ];
 
 impl Topic {
@@ -42,6 +45,7 @@ impl Topic {
             Topic::Tick => "/tick",
             Topic::InputRejected => "/input/rejected",
             Topic::Events => "/events",
+            Topic::PlatformActuators => "/platform/actuators",
         }
     }
 
@@ -67,7 +71,7 @@ pub struct LogRecord {
 pub struct LogQueue {
     bulk: ArrayQueue<LogRecord>,
     json: ArrayQueue<LogRecord>,
-    dropped: [AtomicU64; 5],
+    dropped: [AtomicU64; TOPICS.len()],
 }
 
 impl LogQueue {
@@ -118,7 +122,7 @@ impl LogQueue {
     }
 
     /// Records dropped so far, per topic in [`TOPICS`] order.
-    pub fn dropped(&self) -> [u64; 5] {
+    pub fn dropped(&self) -> [u64; TOPICS.len()] {
         std::array::from_fn(|k| self.dropped[k].load(Ordering::Relaxed))
     }
 }
@@ -145,7 +149,7 @@ mod tests {
         assert!(q.push(rec(Topic::Events, 0)));
         assert!(q.push(rec(Topic::InputRejected, 1)));
         assert!(!q.push(rec(Topic::Events, 2)), "the JSON queue holds 2");
-        assert_eq!(q.dropped(), [0, 0, 2, 0, 1]);
+        assert_eq!(q.dropped(), [0, 0, 2, 0, 1, 0]);
         assert_eq!(q.len(), 5);
         let got = q.drain(10);
         let topics: Vec<_> = got.iter().map(|r| (r.topic, r.log_ns)).collect();
@@ -162,7 +166,7 @@ mod tests {
         assert!(q.is_empty());
         // room again: nothing more is dropped
         assert!(q.push(rec(Topic::PlatformCommand, 9)));
-        assert_eq!(q.dropped(), [0, 0, 2, 0, 1]);
+        assert_eq!(q.dropped(), [0, 0, 2, 0, 1, 0]);
     }
 
     #[test]

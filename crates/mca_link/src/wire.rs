@@ -7,6 +7,7 @@
 //! two byte for byte.
 
 use mca_core::engine::TickRecord;
+use mca_core::kinematics::Actuators;
 use mca_core::sample::VehicleSample;
 
 /// CDR_LE encapsulation header.
@@ -170,6 +171,28 @@ pub fn encode_platform_command(h: &CommandHeader, row: &[f64; 19]) -> [u8; PLATF
         .0
 }
 
+/// Size of an `ActuatorCommand` (docs/protocol.md §2.4).
+pub const ACTUATOR_COMMAND_SIZE: usize = 164;
+
+/// Serialise one `ActuatorCommand` (164 bytes): the set-points of a hexapod's six actuators
+/// and its rails (`x, y, x_rate, y_rate`), beside the `PlatformCommand` of the same header.
+pub fn encode_actuator_command(
+    rails: u8,
+    h: &CommandHeader,
+    actuators: &Actuators,
+    rail: &[f64; 4],
+) -> [u8; ACTUATOR_COMMAND_SIZE] {
+    Writer::new()
+        .u8(5, rails)
+        .u64(12, h.seq)
+        .u64(20, h.tick)
+        .u64(28, h.stamp_ns as u64)
+        .f64s(36, &actuators.length_m)
+        .f64s(84, &actuators.rate_m_s)
+        .f64s(132, rail)
+        .0
+}
+
 /// Serialise one `ReceivedMotion` (92 bytes): a sample as received, with its verdict code.
 pub fn encode_received_motion(
     verdict: u8,
@@ -304,6 +327,33 @@ mod tests {
         for (k, v) in row.iter().enumerate() {
             assert_eq!(f64_at(&b, 44 + 8 * k), *v, "column {k}");
         }
+    }
+
+    #[test]
+    fn an_actuator_command_puts_each_field_at_its_documented_offset() {
+        let h = CommandHeader {
+            state: 2,
+            seq: 7,
+            tick: 9,
+            stamp_ns: -3,
+            input_seq: 5,
+        };
+        let a = Actuators {
+            length_m: std::array::from_fn(|i| 1.0 + i as f64),
+            rate_m_s: std::array::from_fn(|i| -0.5 * i as f64),
+        };
+        let b = encode_actuator_command(3, &h, &a, &[0.1, 0.2, 0.3, 0.4]);
+        assert_eq!(b.len(), ACTUATOR_COMMAND_SIZE);
+        assert_eq!(&b[..6], &[0, 1, 0, 0, 1, 3]);
+        assert_eq!(&b[6..12], &[0; 6], "padding is zero");
+        assert_eq!((u64_at(&b, 12), u64_at(&b, 20)), (7, 9));
+        assert_eq!(u64_at(&b, 28) as i64, -3);
+        for i in 0..6 {
+            assert_eq!(f64_at(&b, 36 + 8 * i), a.length_m[i]);
+            assert_eq!(f64_at(&b, 84 + 8 * i), a.rate_m_s[i]);
+        }
+        assert_eq!(f64_at(&b, 132), 0.1);
+        assert_eq!(f64_at(&b, 156), 0.4);
     }
 
     #[test]

@@ -45,6 +45,7 @@ fn link(endpoint: &str, query_capacity: usize) -> Link {
         keep_tids: Vec::new(),
         log_capacity: 1 << 16,
         query_capacity,
+        guard: None,
     };
     Link::open(engine(), &cfg).expect("link opens")
 }

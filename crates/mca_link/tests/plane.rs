@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use mca_core::engine::{monotonic_ns, Engine, EngineConfig};
 use mca_core::supervisor::ControlRequest;
-use mca_link::plane::Plane;
+use mca_link::plane::{Outlet, Plane};
 use mca_link::records::{LogRecord, Topic};
 use mca_link::wire::{self, VehicleMotion};
 
@@ -32,7 +32,7 @@ fn motion(seq: u64, fx: f64) -> [u8; wire::VEHICLE_MOTION_SIZE] {
 }
 
 fn pump_until_idle(plane: &Plane, sent: &mut Vec<Vec<u8>>) -> Vec<LogRecord> {
-    let mut put = |b: &[u8]| {
+    let mut put = |_: Outlet, b: &[u8]| {
         sent.push(b.to_vec());
         true
     };
@@ -48,7 +48,7 @@ fn every_sample_is_applied_logged_and_every_tick_published_in_order() {
         let plane = Arc::clone(&plane);
         std::thread::spawn(move || {
             let mut sent = Vec::new();
-            let mut put = |b: &[u8]| {
+            let mut put = |_: Outlet, b: &[u8]| {
                 sent.push(b.to_vec());
                 true
             };
@@ -116,7 +116,8 @@ fn every_sample_is_applied_logged_and_every_tick_published_in_order() {
     let counts = plane.counts();
     assert_eq!((counts.malformed, counts.queue_full), (1, 0));
     assert_eq!(counts.commands_published, ticks);
-    assert_eq!(counts.log_dropped, [0; 5]);
+    assert_eq!(counts.log_dropped, [0; 6]);
+    assert_eq!(counts.actuators_held, None, "no hexapod");
     let events = of(Topic::Events);
     assert!(events
         .iter()

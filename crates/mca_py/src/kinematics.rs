@@ -1,7 +1,7 @@
 //! `_core.Hexapod`: the hexapod inverse kinematics and the workspace proof.
 
 use mca_core::kinematics::workspace::{self, ActuatorLimits, DofBox, Verdict, Witness};
-use mca_core::kinematics::{Actuators, Hexapod, ACTUATORS};
+use mca_core::kinematics::{ActuatorGuard, Actuators, Hexapod, ACTUATORS};
 use numpy::ndarray::Array2;
 use numpy::{PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -47,6 +47,13 @@ fn verdict_tuple(v: Verdict) -> VerdictTuple {
 pub struct PyHexapod {
     hex: Hexapod,
     limits: ActuatorLimits,
+}
+
+impl PyHexapod {
+    /// A runtime guard of this hexapod (for the data plane).
+    pub(crate) fn guard(&self) -> ActuatorGuard {
+        ActuatorGuard::new(self.hex.clone(), self.limits)
+    }
 }
 
 #[pymethods]

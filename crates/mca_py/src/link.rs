@@ -14,6 +14,7 @@ use pyo3::types::{PyBytes, PyDict};
 
 use crate::engine::PyEngine;
 use crate::errors::{input, McaError, ProtocolError, StateError};
+use crate::kinematics::PyHexapod;
 use crate::names;
 
 /// Longest uninterrupted wait before Python signals (Ctrl-C) are checked.
@@ -35,7 +36,7 @@ pub struct PyLink {
 impl PyLink {
     #[new]
     #[pyo3(signature = (engine, zenoh_json5, prefix, rig, io_priority = 0, keep_tids = Vec::new(),
-                        log_capacity = 262_144, query_capacity = 64))]
+                        log_capacity = 262_144, query_capacity = 64, hexapod = None))]
     #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         py: Python<'_>,
@@ -47,6 +48,7 @@ impl PyLink {
         keep_tids: Vec<i32>,
         log_capacity: usize,
         query_capacity: usize,
+        hexapod: Option<PyRef<'_, PyHexapod>>,
     ) -> PyResult<Self> {
         if !(0..=99).contains(&io_priority) {
             return Err(input(format!(
@@ -61,6 +63,7 @@ impl PyLink {
             keep_tids,
             log_capacity,
             query_capacity,
+            guard: hexapod.map(|h| h.guard()),
         };
         let shared = engine.shared();
         let link = py
@@ -147,6 +150,9 @@ impl PyLink {
             dropped.set_item(topic.name(), n)?;
         }
         d.set_item("log_dropped", dropped)?;
+        if let Some(held) = c.actuators_held {
+            d.set_item("actuator_commands_held", held)?;
+        }
         d.set_item("log_pending", self.link.plane().log().len())?;
         d.set_item("queries_refused", self.link.queries().refused())?;
         let io = self.link.io_realtime();

@@ -5,7 +5,9 @@ The data plane runs in Rust threads of this process and never takes the GIL
 subscriber (decode, checks, hand-over to the engine in zenoh's callback thread), the 1 kHz
 tick (``_core.Engine``) and a publisher thread woken per tick that puts each
 ``PlatformCommand`` (express, ``CongestionControl.BLOCK``, real-time priority) and turns
-ticks and events into log records. Python keeps the control plane, on the same session:
+ticks and events into log records. With a ``[platform.hexapod]`` every command passes the
+runtime guard there (``mca_core::kinematics::guard``) and its ``ActuatorCommand`` is put
+beside it (docs/protocol.md §2.4). Python keeps the control plane, on the same session:
 
 - **control** thread: takes the ``control`` and ``config`` queries from the link's bounded
   inbox (GIL released while waiting) and answers them; a control request is queued for
@@ -37,6 +39,7 @@ import zenoh
 
 from mca_server.config import Config
 from mca_server.errors import McaError, StateError
+from mca_server.kinematics import hexapod
 from mca_server.log.recorder import Recorder
 from mca_server.native import core_hash, native_core
 from mca_server.service.process_memory import lock_memory, tune_malloc
@@ -155,6 +158,7 @@ class Server:
                 self.engine, str(zconf), self.cfg.service.prefix, self.cfg.service.rig,
                 io_priority=max(1, prio - 1) if prio > 0 else 0,
                 keep_tids=[threading.get_native_id(), self.recorder.native_id or 0],
+                hexapod=hexapod.build(self.cfg),  # its runtime guard and actuator stream
             )  # fmt: skip
         except McaError as exc:  # endpoint busy, bad TLS files...
             self.recorder.close()
