@@ -83,7 +83,8 @@ def test_engine_runs_at_1khz_and_loses_nothing(table: str) -> None:
     np.testing.assert_array_equal(ticks[:, COL["tick"]], np.arange(n))
     deadlines = ticks[:, COL["deadline_ns"]]
     assert np.all(np.diff(deadlines) == 1e6) or status["resyncs"] > 0
-    assert np.all(ticks[:, COL["start_ns"]] >= deadlines)
+    # never before the early-start window (an input queued there starts its tick)
+    assert np.all(ticks[:, COL["start_ns"]] >= deadlines - status["early_start_us"] * 1e3)
     assert np.all(ticks[:, COL["end_ns"]] >= ticks[:, COL["start_ns"]])
     assert np.isfinite(commands).all()
 

@@ -77,7 +77,12 @@ def _leads_us(ticks: np.ndarray) -> np.ndarray:
 def _started(phase_lock: bool, target_us: float = 125.0) -> tuple[_core.Engine, int]:
     """A running engine and the deadline of its first tick (ns)."""
     engine = _core.Engine(
-        TABLE, spin_us=100.0, phase_lock=phase_lock, phase_target_us=target_us, input_wait_us=0.0
+        TABLE,
+        spin_us=100.0,
+        phase_lock=phase_lock,
+        phase_target_us=target_us,
+        input_wait_us=0.0,
+        early_start_us=0.0,  # the lead measured here is the lock's alone
     )
     engine.start()
     assert engine.wait(1.0)
@@ -182,7 +187,9 @@ def _late_sample_run(wait_us: float) -> tuple[dict[str, object], np.ndarray]:
     """Samples sent 350 µs before each deadline (Python wakes ~50..300 µs late), every 5th one
     450 µs later, so that it misses its deadline by ~100..400 µs. Returns the status and, for
     those late samples, start of the tick that used them − their receive time (ns)."""
-    engine = _core.Engine(TABLE, spin_us=100.0, phase_lock=False, input_wait_us=wait_us)
+    engine = _core.Engine(
+        TABLE, spin_us=100.0, phase_lock=False, input_wait_us=wait_us, early_start_us=0.0
+    )
     engine.start()
     try:
         assert engine.wait(1.0)

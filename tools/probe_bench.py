@@ -1,6 +1,7 @@
 """The outside view of the server on this machine: ``mca probe`` runs against one ``mca serve``.
 
     python tools/probe_bench.py [--runs 3] [--drive double_lane_change] [--out out/probe]
+                                [--engine early_start_us=0]
 
 Starts ``mca serve`` (default config as a new user runs it, its cached table) on a free
 loopback port, then runs ``mca probe --json --log`` as a process of its own, ``--runs``
@@ -62,12 +63,21 @@ def main() -> int:
     ap.add_argument("--conditions", default="quiet,busy,100hz")
     ap.add_argument("--out", default="out/probe")
     ap.add_argument("--server-python", help="interpreter of the server (default: this one)")
+    ap.add_argument(
+        "--engine",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an [engine] key of the server's config, e.g. early_start_us=0 (repeatable)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rig = f"bench{os.getpid()}"
     cfg_path = out / "bench.toml"
-    cfg_path.write_text(config.default_text() + f'\n[service]\nrig = "{rig}"\n')
+    engine = "".join(f"{kv.split('=', 1)[0]} = {kv.split('=', 1)[1]}\n" for kv in args.engine)
+    text = config.default_text() + f'\n[service]\nrig = "{rig}"\n'
+    cfg_path.write_text(text + (f"\n[engine]\n{engine}" if engine else ""))
     cfg = config.load(cfg_path)
     # another interpreter's server picks its own cached table (its defaults may differ)
     table = [] if args.server_python else ["--table", str(cached_table_for(cfg))]

@@ -269,7 +269,14 @@ class Engine:
     long has passed, then runs
     (its start, hence its lateness, includes the wait; the grid does not move). A stopped
     sender costs two waits. Counted in ``status()`` (``input_waits``,
-    ``input_wait_timeouts``)."""
+    ``input_wait_timeouts``).
+
+    ``early_start_us`` (default 200 µs; 0 = off; ConfigError unless below the period): while
+    inputs come (one taken in the last 32 ticks) the thread sleeps until this long before
+    each deadline, then starts the tick as soon as an input is pushed (the push wakes it) or
+    at the deadline, whichever is first: a sample pushed in that window is applied at once
+    instead of at the grid point (the grid does not move; one queued before the window
+    waits for the deadline)."""
 
     def __new__(
         cls,
@@ -283,6 +290,7 @@ class Engine:
         phase_lock: bool = True,
         phase_target_us: float = 50.0,
         input_wait_us: float = 300.0,
+        early_start_us: float = 200.0,
     ) -> Self: ...
     def start(self) -> None:
         """Start the tick thread (StateError if it already runs)."""
@@ -316,7 +324,8 @@ class Engine:
         "applied" | "failed" | "pending"), realtime_errno, period_ns, phase_lock ("off" |
         "searching" | "slewing" | "locked" | "holding"), phase_lead_us (filtered deadline −
         latest input receive, None before any input), phase_shift_us (sum of all grid moves),
-        phase_target_us, input_wait_us, input_waits, input_wait_timeouts, counters (dict)."""
+        phase_target_us, input_wait_us, early_start_us, input_waits, input_wait_timeouts,
+        counters (dict)."""
     @property
     def state(self) -> str:
         """Supervisor state as of the last tick."""
@@ -392,10 +401,11 @@ class Link:
     """The Rust data plane on the server's one zenoh session (crate ``mca_link``), opened
     from ``zenoh_json5`` (McaError naming zenoh's reason if it cannot): the vehicle-motion
     subscriber hands each valid payload to ``engine`` in zenoh's callback thread (malformed
-    ones are counted and logged with their bytes); after ``start()`` a publisher thread
-    woken per tick puts each command on ``<prefix>/<rig>/platform/command`` (express,
-    BLOCK, REAL_TIME) and queues the log records. ``io_priority`` > 0: SCHED_FIFO for that
-    thread and for every thread of the process now but ``keep_tids`` and the caller.
+    ones are counted and logged with their bytes); the engine's tick thread puts each
+    command on ``<prefix>/<rig>/platform/command`` (express, BLOCK, REAL_TIME) right after
+    its tick and queues its log records; after ``start()`` a publisher thread logs the
+    engine's events. ``io_priority`` > 0: SCHED_FIFO for that thread and for every thread of
+    the process now but ``keep_tids`` and the caller.
     At most ``log_capacity`` per-tick records wait for ``drain_log``; more are dropped and
     counted (``status()["log_dropped"]``). With ``hexapod``, every command passes its runtime
     guard (a set-point outside the strokes or speed is held at the last safe command at rest,

@@ -125,6 +125,7 @@ class Engine:
     phase_lock: int
     phase_target_us: float
     input_wait_us: float
+    early_start_us: float
 
 
 @dataclass(frozen=True)

@@ -134,6 +134,9 @@ ENGINE = {
     "input_wait_us": Key(
         300.0, 0.0, 900.0, "us", "a tick holds its start at most this long for a due, late input"
     ),
+    "early_start_us": Key(
+        200.0, 0.0, 900.0, "us", "a tick starts once an input is queued this close to its deadline"
+    ),
 }
 SERVICE = {
     "prefix": Key(

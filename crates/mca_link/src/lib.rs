@@ -5,9 +5,10 @@
 //! - the vehicle-motion subscriber's callback, on a zenoh thread, decodes and checks each
 //!   CDR payload ([`wire`]) and hands it to the core's engine with its receive stamp
 //!   ([`plane::Plane::ingest`]);
-//! - a publisher thread, woken per tick by the engine, encodes each tick's command and puts
-//!   it with the protocol's QoS (express, BLOCK, REAL_TIME), then turns the tick's record and
-//!   the engine's events into log records ([`plane::Plane::pump_once`]);
+//! - the engine's tick thread encodes each tick's command and puts it with the protocol's QoS
+//!   (express, BLOCK, REAL_TIME) right after the tick, with a hexapod's guard and actuator
+//!   set-points ([`plane::Plane::publish_on_tick`]); a publisher thread turns the engine's
+//!   events into log records every few ms ([`plane::Plane::pump_once`]);
 //! - everything the log needs leaves through bounded queues ([`records::LogQueue`]) that the
 //!   recorder drains; what does not fit is counted, never waited for;
 //! - the control plane (Python) takes `control`/`config` queries from a bounded inbox

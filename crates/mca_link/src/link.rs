@@ -1,6 +1,7 @@
 //! The server's one Zenoh session and its declarations: the vehicle-motion subscriber
-//! (callback on a zenoh thread → [`Plane::ingest`]), the command publisher (driven by the
-//! publisher thread, [`Plane::pump_once`]), the status publisher, the control and config
+//! (callback on a zenoh thread → [`Plane::ingest`]), the command publishers (put on the
+//! engine's tick thread, [`Plane::publish_on_tick`]), the publisher thread that logs the
+//! engine's events ([`Plane::pump_once`]), the status publisher, the control and config
 //! queryables (handed to the control plane, [`QueryChannel`]) and the liveliness token.
 
 use std::sync::{Arc, Mutex};
@@ -23,6 +24,23 @@ use crate::rt;
 
 /// How the publisher thread waits for the next tick at most (it is woken per tick).
 const PUMP_WAIT: Duration = Duration::from_millis(20);
+
+/// The hot publishers: the command and a hexapod's actuator set-points.
+struct Outlets {
+    command: Publisher<'static>,
+    actuators: Option<Publisher<'static>>,
+}
+
+impl Outlets {
+    fn put(&self, outlet: Outlet, bytes: &[u8]) -> bool {
+        let to = match (outlet, &self.actuators) {
+            (Outlet::Command, _) => &self.command,
+            (Outlet::Actuators, Some(p)) => p,
+            (Outlet::Actuators, None) => return false,
+        };
+        to.put(bytes.to_vec()).wait().is_ok()
+    }
+}
 
 /// What [`Link::open`] needs.
 #[derive(Clone, Debug)]
@@ -78,8 +96,7 @@ pub struct Link {
     plane: Arc<Plane>,
     keys: RigKeys,
     session: Session,
-    command_pub: Mutex<Option<Publisher<'static>>>,
-    actuators_pub: Mutex<Option<Publisher<'static>>>,
+    outlets: Mutex<Option<Arc<Outlets>>>,
     status_pub: Publisher<'static>,
     subscriber: Mutex<Option<Subscriber<()>>>,
     queryables: Mutex<Vec<Queryable<()>>>,
@@ -121,6 +138,12 @@ impl Link {
             );
         }
         let plane = Arc::new(plane);
+        let outlets = Arc::new(Outlets {
+            command: command_pub,
+            actuators: actuators_pub,
+        });
+        let on_tick = Arc::clone(&outlets);
+        plane.publish_on_tick(move |outlet, bytes| on_tick.put(outlet, bytes));
         let status_pub = session
             .declare_publisher(keys.status.clone())
             .encoding(Encoding::APPLICATION_JSON)
@@ -155,8 +178,7 @@ impl Link {
             plane,
             keys,
             session,
-            command_pub: Mutex::new(Some(command_pub)),
-            actuators_pub: Mutex::new(actuators_pub),
+            outlets: Mutex::new(Some(outlets)),
             status_pub,
             subscriber: Mutex::new(Some(subscriber)),
             queryables: Mutex::new(queryables),
@@ -201,10 +223,9 @@ impl Link {
         if slot.is_some() {
             return Ok(());
         }
-        let Some(publisher) = lock(&self.command_pub).take() else {
+        let Some(outlets) = lock(&self.outlets).clone() else {
             return Err(LinkError("the link was stopped; open a new one".into()));
         };
-        let actuators = lock(&self.actuators_pub).take();
         let plane = Arc::clone(&self.plane);
         let priority = self.io_priority;
         let (tx, rx) = std::sync::mpsc::channel();
@@ -217,19 +238,10 @@ impl Link {
                     0
                 };
                 let _ = tx.send(rt);
-                let mut put = |outlet: Outlet, bytes: &[u8]| {
-                    let to = match (outlet, &actuators) {
-                        (Outlet::Command, _) => &publisher,
-                        (Outlet::Actuators, Some(p)) => p,
-                        (Outlet::Actuators, None) => return false,
-                    };
-                    to.put(bytes.to_vec()).wait().is_ok()
-                };
+                // the commands leave on the tick thread; a record that took the engine's
+                // queue (while the sink was being set) is published from here
+                let mut put = |outlet: Outlet, bytes: &[u8]| outlets.put(outlet, bytes);
                 while plane.pump_once(PUMP_WAIT, &mut put) {}
-                let _ = publisher.undeclare().wait();
-                if let Some(p) = actuators {
-                    let _ = p.undeclare().wait();
-                }
             })
             .map_err(|e| LinkError(format!("cannot start the publisher thread: {e}")))?;
         if let Ok(errno) = rx.recv() {
@@ -264,9 +276,18 @@ impl Link {
             let _ = s.undeclare().wait();
         }
         let _ = self.plane.engine().stop();
+        self.plane.stop_publishing_on_tick();
         self.plane.finish();
         if let Some(h) = lock(&self.pump).take() {
             let _ = h.join();
+        }
+        if let Some(outlets) = lock(&self.outlets).take() {
+            if let Ok(o) = Arc::try_unwrap(outlets) {
+                let _ = o.command.undeclare().wait();
+                if let Some(a) = o.actuators {
+                    let _ = a.undeclare().wait();
+                }
+            }
         }
         for q in lock(&self.queryables).drain(..) {
             let _ = q.undeclare().wait();

@@ -23,6 +23,9 @@ use crate::wire::{self, CommandHeader, VehicleMotion};
 pub const MALFORMED_KEEP_BYTES: usize = 256;
 /// Verdicts kept for [`Plane::await_verdict`] (requests come one at a time).
 const VERDICT_CAPACITY: usize = 64;
+/// How often the publisher thread turns events into log records while the tick thread
+/// publishes the commands itself ([`Plane::publish_on_tick`]).
+const EVENT_PERIOD: Duration = Duration::from_millis(5);
 
 /// Where the publisher thread puts a payload.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -90,6 +93,8 @@ pub struct Plane {
     guard: Option<Mutex<ActuatorGuard>>,
     /// The guard is holding: the fault of this run of held commands was raised.
     holding: AtomicBool,
+    /// The tick thread publishes each command ([`Plane::publish_on_tick`]).
+    on_tick: AtomicBool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -135,6 +140,7 @@ impl Plane {
             stop: AtomicBool::new(false),
             guard: None,
             holding: AtomicBool::new(false),
+            on_tick: AtomicBool::new(false),
         }
     }
 
@@ -201,7 +207,13 @@ impl Plane {
     /// every event. Returns false once stopped and everything produced was handled.
     pub fn pump_once(&self, timeout: Duration, put: &mut dyn FnMut(Outlet, &[u8]) -> bool) -> bool {
         let stopping = self.stop.load(Ordering::Acquire) && !self.engine.is_running();
-        self.engine.wait(timeout);
+        if self.on_tick.load(Ordering::Relaxed) {
+            if !stopping {
+                std::thread::sleep(timeout.min(EVENT_PERIOD)); // no wake-up per tick
+            }
+        } else {
+            self.engine.wait(timeout);
+        }
         while let Some(rec) = self.engine.pop_record() {
             self.publish(&rec, put);
         }
@@ -249,6 +261,29 @@ impl Plane {
         // a full request queue already holds requests the tick applies first; e-stop is
         // asked again by the next held command of a new run
         let _ = self.engine.request(ControlRequest::EStop);
+    }
+
+    /// Publish each command on the tick thread that computed it, through `put`, from the
+    /// next tick on (no hand-over to another thread: the least latency, one wake-up less per
+    /// tick); the publisher thread then only logs events. Call before the engine starts.
+    /// [`Plane::stop_publishing_on_tick`] ends it (it also breaks the `Arc` cycle: the
+    /// engine's sink holds the plane).
+    pub fn publish_on_tick(
+        self: &Arc<Self>,
+        mut put: impl FnMut(Outlet, &[u8]) -> bool + Send + 'static,
+    ) {
+        let plane = Arc::clone(self);
+        self.on_tick.store(true, Ordering::Relaxed);
+        self.engine
+            .set_record_sink(Some(Box::new(move |rec: &TickRecord| {
+                plane.publish(rec, &mut put);
+            })));
+    }
+
+    /// Back to publishing from the publisher thread ([`Plane::publish_on_tick`]).
+    pub fn stop_publishing_on_tick(&self) {
+        self.engine.set_record_sink(None);
+        self.on_tick.store(false, Ordering::Relaxed);
     }
 
     fn publish(&self, rec: &TickRecord, put: &mut dyn FnMut(Outlet, &[u8]) -> bool) {

@@ -162,3 +162,50 @@ fn a_full_input_queue_is_counted_and_logged() {
     assert_eq!(full, 12);
     assert_eq!(plane.engine().status().inputs_dropped, 12);
 }
+
+#[test]
+fn on_the_tick_thread_every_command_is_published_in_order_and_events_still_logged() {
+    use std::sync::Mutex;
+    let plane = Arc::new(Plane::new(engine(4096), 4096, 1 << 16));
+    type Sent = Vec<(Vec<u8>, Option<String>)>; // payload, publishing thread
+    let sent: Arc<Mutex<Sent>> = Arc::default();
+    let into = Arc::clone(&sent);
+    plane.publish_on_tick(move |_, b| {
+        let thread = std::thread::current().name().map(str::to_owned);
+        into.lock().expect("lock").push((b.to_vec(), thread));
+        true
+    });
+    plane.engine().start().expect("start");
+    let pump = {
+        let plane = Arc::clone(&plane);
+        std::thread::spawn(move || {
+            let mut put = |_: Outlet, _: &[u8]| panic!("no command through the pump");
+            while plane.pump_once(Duration::from_millis(5), &mut put) {}
+        })
+    };
+    for seq in 1..=50u64 {
+        plane.ingest(&motion(seq, 0.5), monotonic_ns());
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    let verdict = plane
+        .request(ControlRequest::Engage, Duration::from_secs(2))
+        .expect("verdict");
+    assert!(verdict.accepted);
+    plane.engine().stop().expect("stop");
+    plane.stop_publishing_on_tick();
+    plane.finish();
+    pump.join().expect("pump");
+    let sent = sent.lock().expect("lock");
+    let ticks = plane.engine().status().ticks;
+    assert_eq!(sent.len() as u64, ticks, "one command per tick");
+    for (k, (b, thread)) in sent.iter().enumerate() {
+        let seq = u64::from_le_bytes(b[12..20].try_into().expect("8 bytes"));
+        assert_eq!(seq, k as u64 + 1, "command seq is gap-free");
+        assert_eq!(thread.as_deref(), Some("mca-tick"));
+    }
+    let records = plane.log().drain(usize::MAX);
+    let count = |t: Topic| records.iter().filter(|r| r.topic == t).count();
+    assert_eq!(count(Topic::PlatformCommand) as u64, ticks);
+    assert_eq!(count(Topic::VehicleMotion), 50);
+    assert!(count(Topic::Events) >= 1, "the engage verdict is logged");
+}

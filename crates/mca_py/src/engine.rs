@@ -35,7 +35,8 @@ impl PyEngine {
     #[new]
     #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, spin_us = 0.0,
                         realtime_priority = 0, queue_capacity = 65536, supervised = true,
-                        phase_lock = true, phase_target_us = 50.0, input_wait_us = 300.0))]
+                        phase_lock = true, phase_target_us = 50.0, input_wait_us = 300.0,
+                        early_start_us = 200.0))]
     #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         table_path: PathBuf,
@@ -48,6 +49,7 @@ impl PyEngine {
         phase_lock: bool,
         phase_target_us: f64,
         input_wait_us: f64,
+        early_start_us: f64,
     ) -> PyResult<Self> {
         let algorithm = names::algorithm(algorithm)?;
         if !(tick_rate_hz.is_finite() && tick_rate_hz > 0.0) {
@@ -60,10 +62,13 @@ impl PyEngine {
                 "phase_target_us must be a number >= 0, got {phase_target_us}"
             )));
         }
-        if !(input_wait_us.is_finite() && input_wait_us >= 0.0) {
-            return Err(input(format!(
-                "input_wait_us must be a number >= 0, got {input_wait_us}"
-            )));
+        for (name, v) in [
+            ("input_wait_us", input_wait_us),
+            ("early_start_us", early_start_us),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(input(format!("{name} must be a number >= 0, got {v}")));
+            }
         }
         let table = table::load(&table_path)?;
         let cueing =
@@ -76,6 +81,7 @@ impl PyEngine {
             phase_lock,
             phase_target_ns: (phase_target_us * 1e3).round() as u64,
             input_wait_ns: (input_wait_us * 1e3).round() as u64,
+            early_start_ns: (early_start_us * 1e3).round() as u64,
         };
         let engine = Engine::new(cueing, config).map_err(to_py)?;
         Ok(PyEngine {
@@ -227,6 +233,10 @@ impl PyEngine {
         d.set_item(
             "input_wait_us",
             self.engine.config().input_wait_ns as f64 / 1e3,
+        )?;
+        d.set_item(
+            "early_start_us",
+            self.engine.config().early_start_ns as f64 / 1e3,
         )?;
         d.set_item("input_waits", s.input_waits)?;
         d.set_item("input_wait_timeouts", s.input_wait_timeouts)?;

@@ -3,11 +3,12 @@
 The data plane runs in Rust threads of this process and never takes the GIL
 (``_core.Link``, crate ``mca_link``): the server's one zenoh session, the vehicle-motion
 subscriber (decode, checks, hand-over to the engine in zenoh's callback thread), the 1 kHz
-tick (``_core.Engine``) and a publisher thread woken per tick that puts each
-``PlatformCommand`` (express, ``CongestionControl.BLOCK``, real-time priority) and turns
-ticks and events into log records. With a ``[platform.hexapod]`` every command passes the
-runtime guard there (``mca_core::kinematics::guard``) and its ``ActuatorCommand`` is put
-beside it (docs/protocol.md §2.4). Python keeps the control plane, on the same session:
+tick (``_core.Engine``), whose thread puts each ``PlatformCommand`` right after the tick
+(express, ``CongestionControl.BLOCK``, real-time priority) and queues its log records, and a
+publisher thread that logs the engine's events. With a ``[platform.hexapod]`` every
+command passes the runtime guard on the tick thread (``mca_core::kinematics::guard``) and
+its ``ActuatorCommand`` is put beside it (docs/protocol.md §2.4). Python keeps the control
+plane, on the same session:
 
 - **control** thread: takes the ``control`` and ``config`` queries from the link's bounded
   inbox (GIL released while waiting) and answers them; a control request is queued for
@@ -148,6 +149,7 @@ class Server:
             phase_lock=bool(e.phase_lock),
             phase_target_us=e.phase_target_us,
             input_wait_us=e.input_wait_us,
+            early_start_us=e.early_start_us,
         )
         zconf = self.options.zenoh_config
         if zconf is None:

@@ -76,6 +76,13 @@ impl Engine {
                 config.input_wait_ns as f64 / 1e3
             )));
         }
+        if config.early_start_ns >= period_ns {
+            return Err(CoreError::Config(format!(
+                "engine.early_start must be below the period ({} us), got {} us",
+                period_ns as f64 / 1e3,
+                config.early_start_ns as f64 / 1e3
+            )));
+        }
         let phase = PhaseLock::new(config.phase_lock, period_ns, config.phase_target_ns).state();
         let shared = Arc::new(Shared::new(
             config.queue_capacity,
@@ -112,6 +119,7 @@ impl Engine {
         let settings = LoopSettings {
             period_ns: self.period_ns,
             spin_ns: (self.config.spin_us * 1e3).round() as u64,
+            early_ns: self.config.early_start_ns,
             priority: self.config.realtime_priority,
             first_tick: self.shared.counters.ticks.load(Ordering::SeqCst),
         };
@@ -157,6 +165,15 @@ impl Engine {
             }
             Err(_) => Err(CoreError::WorkerPanic("the tick thread")),
         }
+    }
+
+    /// Hand each tick's record to `sink` on the tick thread from the next tick on, instead of
+    /// the record queue ([`Engine::pop_record`]); `None` returns to the queue. The sink runs
+    /// inside the tick: whatever it spends (a put that blocks) delays the next ticks, which
+    /// then catch up on the grid. Set it before [`Engine::start`] so that no record takes
+    /// the queue first. Waits for a running call of the old sink to return.
+    pub fn set_record_sink(&self, sink: Option<super::RecordSink>) {
+        *lock(&self.shared.sink) = sink;
     }
 
     /// True while the tick thread runs.

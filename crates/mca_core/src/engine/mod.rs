@@ -64,6 +64,9 @@ pub fn monotonic_ns() -> u64 {
     os::monotonic_ns()
 }
 
+/// Default early-start window (ns): the config's `engine.early_start_us` default.
+pub const DEFAULT_EARLY_START_NS: u64 = 200_000;
+
 /// How the tick thread runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EngineConfig {
@@ -81,6 +84,9 @@ pub struct EngineConfig {
     pub phase_target_ns: u64,
     /// Longest hold of a tick start for a due but late input (ns, < period; 0 = never).
     pub input_wait_ns: u64,
+    /// A tick starts as soon as an input is queued this close to its deadline (ns, <
+    /// period; 0 = at the deadline only): the command does not wait for the grid.
+    pub early_start_ns: u64,
 }
 
 impl Default for EngineConfig {
@@ -93,9 +99,14 @@ impl Default for EngineConfig {
             phase_lock: true,
             phase_target_ns: phase::DEFAULT_TARGET_LEAD_NS,
             input_wait_ns: input_wait::DEFAULT_WAIT_NS,
+            early_start_ns: DEFAULT_EARLY_START_NS,
         }
     }
 }
+
+/// What the tick thread calls with each tick's record when set: the embedder's publisher
+/// (the server's command put), so that a command leaves on the thread that computed it.
+pub type RecordSink = Box<dyn FnMut(&TickRecord) + Send>;
 
 /// When one tick ran (`CLOCK_MONOTONIC` ns).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -138,6 +138,9 @@ pub(super) struct Shared {
     pub counters: TickCounters,
     pub drops: Drops,
     pub phase: PhaseShared,
+    /// The embedder's publisher, called on the tick thread with each record instead of
+    /// queueing it ([`super::Engine::set_record_sink`]).
+    pub sink: Mutex<Option<super::RecordSink>>,
 }
 
 /// Lock `m`, also when a panicking thread poisoned it (the data are plain counters).
@@ -210,6 +213,7 @@ impl Shared {
                 lead_ns: AtomicI64::new(i64::MIN),
                 shift_ns: AtomicI64::new(0),
             },
+            sink: Mutex::new(None),
         }
     }
 

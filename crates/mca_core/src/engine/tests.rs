@@ -95,7 +95,9 @@ fn ticks_on_the_grid_and_loses_no_input() {
         if status.resyncs == 0 {
             assert_eq!(w[1].timing.deadline_ns - w[0].timing.deadline_ns, 1_000_000);
         }
-        assert!(w[1].timing.start_ns >= w[1].timing.deadline_ns);
+        // never before the early-start window (the input queued there starts the tick)
+        let early_ns = EngineConfig::default().early_start_ns;
+        assert!(w[1].timing.start_ns + early_ns >= w[1].timing.deadline_ns);
     }
     let mut seen = Vec::new();
     let mut states = Vec::new();
@@ -220,6 +222,10 @@ fn bad_settings_and_double_start_are_errors() {
             queue_capacity: 0,
             ..EngineConfig::default()
         },
+        EngineConfig {
+            early_start_ns: 1_000_000,
+            ..EngineConfig::default()
+        },
     ] {
         let cueing = Cueing::new(&table, Algorithm::ClassicalWashout, 1e-3, true).expect("cueing");
         assert!(matches!(
@@ -227,4 +233,93 @@ fn bad_settings_and_double_start_are_errors() {
             Err(CoreError::Config(_))
         ));
     }
+}
+
+/// Ticks that took a new input and started before their deadline, out of those that took one.
+fn early_starts(early_start_ns: u64) -> (usize, usize) {
+    let table = washout_table();
+    let cueing = Cueing::new(&table, Algorithm::ClassicalWashout, 1e-3, true).expect("cueing");
+    let engine = Engine::new(
+        cueing,
+        EngineConfig {
+            phase_lock: false,
+            input_wait_ns: 0,
+            early_start_ns,
+            ..EngineConfig::default()
+        },
+    )
+    .expect("engine");
+    engine.start().expect("start");
+    let mut records = Vec::new();
+    for seq in 1..=200 {
+        assert!(engine.push_input(sample(seq)));
+        std::thread::sleep(Duration::from_micros(1700)); // a phase that moves every sample
+        while let Some(r) = engine.pop_record() {
+            records.push(r);
+        }
+    }
+    engine.stop().expect("stop");
+    let mut last_receive_ns = 0;
+    let (mut took, mut early) = (0, 0);
+    for r in records {
+        if r.input_receive_ns != last_receive_ns {
+            last_receive_ns = r.input_receive_ns;
+            took += 1;
+            early += usize::from(r.timing.start_ns < r.timing.deadline_ns);
+        }
+    }
+    (early, took)
+}
+
+/// Gross bounds (a loaded machine may wake the thread late): without the window no tick
+/// starts before its deadline; with a window of 0.9 periods most ticks that take a sample
+/// start at its push.
+#[test]
+fn an_input_in_the_early_window_starts_its_tick_before_the_deadline() {
+    let (early, took) = early_starts(0);
+    assert!(took > 100, "{took} ticks took an input");
+    assert_eq!(early, 0, "without the window a tick starts at its deadline");
+    let (early, took) = early_starts(900_000);
+    assert!(took > 100, "{took} ticks took an input");
+    assert!(5 * early > took, "{early} of {took} started early");
+}
+
+#[test]
+fn a_record_sink_takes_every_record_on_the_tick_thread() {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::Arc;
+    let engine = washout_engine(64);
+    let seen = Arc::new(AtomicU64::new(0));
+    let count = Arc::clone(&seen);
+    let tick_thread = Arc::new(std::sync::Mutex::new(None));
+    let name = Arc::clone(&tick_thread);
+    engine.set_record_sink(Some(Box::new(move |rec: &TickRecord| {
+        assert_eq!(
+            rec.info.tick,
+            count.fetch_add(1, Ordering::SeqCst),
+            "in tick order"
+        );
+        *name.lock().unwrap() = std::thread::current().name().map(str::to_owned);
+    })));
+    engine.start().expect("start");
+    std::thread::sleep(Duration::from_millis(200)); // more ticks than the queue holds
+    engine.stop().expect("stop");
+    let ticks = engine.status().ticks;
+    assert!(ticks > 64, "{ticks} ticks");
+    assert_eq!(
+        seen.load(Ordering::SeqCst),
+        ticks,
+        "every record to the sink"
+    );
+    assert!(engine.pop_record().is_none(), "none queued");
+    assert_eq!(engine.status().records_dropped, 0);
+    assert_eq!(tick_thread.lock().unwrap().as_deref(), Some("mca-tick"));
+    engine.set_record_sink(None);
+    engine.start().expect("start again");
+    assert!(engine.wait(Duration::from_secs(2)));
+    engine.stop().expect("stop");
+    assert!(
+        engine.pop_record().is_some(),
+        "without the sink records are queued again"
+    );
 }

@@ -1,8 +1,10 @@
-//! The tick thread: sleep to the deadline, warm, spin, maybe hold for a late input, then
-//! requests → inputs → tick ([`crate::step`]), then hand the record over and move the grid.
+//! The tick thread: sleep to the deadline (or to an input queued in the early-start window
+//! before it), warm, spin, maybe hold for a late input, then requests → inputs → tick
+//! ([`crate::step`]), then hand the record over and move the grid.
 //!
 //! Allocation-free after the first lines (priority, clock read): every queue was allocated
-//! in [`super::Engine::new`], and nothing here blocks on a handle.
+//! in [`super::Engine::new`], and nothing here blocks on a handle. A record sink, when the
+//! embedder sets one ([`super::Engine::set_record_sink`]), is the embedder's code.
 
 use std::sync::atomic::Ordering;
 
@@ -17,6 +19,11 @@ use crate::sample::{InputVerdict, PlatformCommand};
 use crate::step::{step, StepEvents};
 use crate::supervisor::{ControlRequest, SupervisorState, TransitionCause};
 
+/// The early-start window is used while inputs come: within this many ticks of the last
+/// tick that took one (a sender at 100 Hz keeps it; a server without a client sleeps once
+/// per tick, to the deadline).
+const EARLY_ARMED_TICKS: u64 = 32;
+
 /// What moves the tick starts off the plain grid: the phase lock and the input wait.
 pub(super) struct Pacing {
     pub lock: PhaseLock,
@@ -27,6 +34,8 @@ pub(super) struct Pacing {
 pub(super) struct LoopSettings {
     pub period_ns: u64,
     pub spin_ns: u64,
+    /// Early-start window before each deadline (ns; 0 = off).
+    pub early_ns: u64,
     pub priority: i32,
     /// The tick number of the first tick of this run (ticks count on across restarts).
     pub first_tick: u64,
@@ -90,6 +99,35 @@ fn reach_deadline(cueing: &Cueing, deadline_ns: u64, spin_ns: u64) -> u64 {
         start_ns = os::monotonic_ns();
     }
     start_ns
+}
+
+/// Sleep until `deadline − early`, warm the caches, then park until an input is pushed or
+/// the deadline, whichever is first; the start time (ns). A sample pushed in the window (the
+/// phase lock puts it there) starts its tick at once instead of at the grid point; the grid
+/// itself does not move, so the command rate stays the tick rate. A sample queued before
+/// the window does not start the tick early: it came early, and a tick started at the
+/// window's opening would leave the sample due in the window to the next tick, a state the
+/// phase lock (which sees the lead modulo the period) would not leave.
+fn reach_deadline_or_input(
+    cueing: &Cueing,
+    shared: &Shared,
+    deadline_ns: u64,
+    early_ns: u64,
+) -> u64 {
+    os::sleep_until_ns(deadline_ns.saturating_sub(early_ns));
+    cueing.warm();
+    let pushes = &shared.drops.inputs_received;
+    let before = pushes.load(Ordering::SeqCst);
+    let pushed = || {
+        (pushes.load(Ordering::SeqCst) != before && !shared.queues.inputs.is_empty())
+            || shared.control.stop.load(Ordering::Relaxed)
+    };
+    let mut now_ns = os::monotonic_ns();
+    while now_ns < deadline_ns && !pushed() {
+        shared.park_tick_until(deadline_ns, &pushed);
+        now_ns = os::monotonic_ns();
+    }
+    now_ns
 }
 
 /// Count a held start in the status.
@@ -184,6 +222,7 @@ pub(super) fn tick_loop(
     let LoopSettings {
         period_ns,
         spin_ns,
+        early_ns,
         priority,
         first_tick,
     } = settings;
@@ -204,6 +243,7 @@ pub(super) fn tick_loop(
         max_shift_ns: period_ns.min(i64::MAX as u64) as i64 - 1,
     };
     let mut last_receive_ns: u64 = 0;
+    let mut ticks_without_input = EARLY_ARMED_TICKS;
     let mut max = Maxima {
         lateness_ns: shared.counters.max_lateness_ns.load(Ordering::Relaxed),
         compute_ns: shared.counters.max_compute_ns.load(Ordering::Relaxed),
@@ -212,8 +252,12 @@ pub(super) fn tick_loop(
 
     while !shared.control.stop.load(Ordering::Acquire) {
         let deadline_ns = grid.deadline_ns();
-        let start_ns = reach_deadline(&cueing, deadline_ns, spin_ns);
         let ready = || !queues.inputs.is_empty() || shared.control.stop.load(Ordering::Relaxed);
+        let start_ns = if early_ns > 0 && ticks_without_input < EARLY_ARMED_TICKS {
+            reach_deadline_or_input(&cueing, shared, deadline_ns, early_ns)
+        } else {
+            reach_deadline(&cueing, deadline_ns, spin_ns)
+        };
         let (waited, start_ns) =
             wait.wait(deadline_ns, start_ns, ready, os::monotonic_ns, |until| {
                 shared.park_tick_until(until, &ready)
@@ -241,6 +285,11 @@ pub(super) fn tick_loop(
             last_receive_ns = receive_ns;
         }
         wait.observe(n_inputs);
+        ticks_without_input = if n_inputs > 0 {
+            0
+        } else {
+            ticks_without_input.saturating_add(1)
+        };
 
         let timing = TickTiming {
             deadline_ns,
@@ -253,7 +302,11 @@ pub(super) fn tick_loop(
             timing,
             input_receive_ns: last_receive_ns,
         };
-        if queues.records.push(record).is_err() {
+        let sunk = match shared.sink.try_lock() {
+            Ok(mut sink) => sink.as_mut().map(|f| f(&record)).is_some(),
+            Err(_) => false, // being replaced: this one record takes the queue
+        };
+        if !sunk && queues.records.push(record).is_err() {
             shared.drops.records_dropped.fetch_add(1, Ordering::Relaxed);
         }
         shared
