@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
@@ -83,6 +83,7 @@ def check(data: bytes) -> None:
 
 @given(st.lists(st.tuples(st.integers(8, len(VALID) - 1), st.integers(1, 255)), min_size=1,
                 max_size=6))  # fmt: skip
+@example([(883, 128)])  # the first chunk's zstd frame then declares 2.6e18 bytes (MemoryError)
 def test_flipped_bytes(flips: list[tuple[int, int]]) -> None:
     data = bytearray(VALID)
     for at, mask in flips:

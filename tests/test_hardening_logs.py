@@ -122,6 +122,28 @@ def test_9_a_flipped_byte_costs_one_chunk_not_the_rest(tmp_path: Path, where: st
     assert json.loads(dict(next(iter(_metadata(tmp_path / "out.mcap"))))["json"]) == {}
 
 
+def test_9_a_zstd_frame_declaring_exabytes_is_a_damaged_chunk_not_a_memory_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # make fuzz found it: one flipped bit in a zstd frame header made the frame declare
+    # 2.6e18 bytes, and the decompressor tried to allocate that (MemoryError)
+    log = write_log(tmp_path / "z.mcap")
+    chunks = chunks_of(log)
+    data = bytearray(log.read_bytes())
+    offset, length = chunks[len(chunks) // 2]
+    frame = data.index(b"\x28\xb5\x2f\xfd", offset, offset + length)  # the zstd magic
+    assert data[frame + 4] >> 6 == 1  # frame header: a 2-byte content size
+    data[frame + 4] ^= 0x80  # now an 8-byte one, read from the compressed bytes after it
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    problem = log_read.read(bad).problem
+    assert f"corrupt record at byte {offset}" in problem and "zstd frame declares" in problem
+    report = recover(bad, tmp_path / "out.mcap")
+    assert report.skipped == 1 and 0 < ticks_in(tmp_path / "out.mcap") < TICKS
+    code, err = run_cli(capsys, "replay", str(bad), "--no-determinism", "--json")
+    assert code == 0 and "Traceback" not in err  # audited as far as it is intact
+
+
 def _metadata(path: Path) -> list[dict[str, str]]:
     with open(path, "rb") as f:
         return [m.metadata for m in make_reader(f).iter_metadata() if m.name == "config"]

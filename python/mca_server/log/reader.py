@@ -137,6 +137,29 @@ class _Reader:
             off = end
 
 
+def chunk_data(
+    compression: str, data: bytes, usize: int, at: int, dctx: zstandard.ZstdDecompressor
+) -> bytes:
+    """The uncompressed records of the chunk at byte ``at``: ``usize`` bytes (its
+    ``uncompressed_size``, at most ``MAX_CHUNK_BYTES``), or LogError. A zstd frame's own
+    content size must agree: the decompressor allocates what the frame declares, so a
+    damaged frame header (one flipped bit can declare exabytes) is refused before that."""
+    if usize > MAX_CHUNK_BYTES:
+        raise LogError(f"chunk at byte {at} claims {usize} bytes uncompressed")
+    if compression == "zstd":
+        declared = zstandard.frame_content_size(data)  # -1: not declared
+        if declared not in (-1, usize):
+            raise LogError(
+                f"chunk at byte {at}: its zstd frame declares {declared} bytes, the chunk {usize}"
+            )
+        data = dctx.decompress(data, max_output_size=usize)
+    elif compression:
+        raise LogError(f"chunk at byte {at}: compression '{compression}' is not supported")
+    if len(data) != usize:
+        raise LogError(f"chunk at byte {at} holds {len(data)} bytes, it claims {usize}")
+    return data
+
+
 def read(path: str | Path, fixed_sizes: dict[str, int] | None = None) -> Log:
     """Read every intact message of an mca MCAP log.
 
@@ -181,13 +204,7 @@ def read(path: str | Path, fixed_sizes: dict[str, int] | None = None) -> Log:
                 _t0, _t1, usize, crc = struct.unpack_from("<QQQI", body, 0)
                 comp, o = _string(body, 28)
                 (rlen,) = struct.unpack_from("<Q", body, o)
-                data = bytes(body[o + 8 : o + 8 + rlen])
-                if usize > MAX_CHUNK_BYTES:
-                    raise LogError(f"chunk at byte {off} claims {usize} bytes uncompressed")
-                if comp == "zstd":
-                    data = dctx.decompress(data, max_output_size=usize)
-                elif comp:
-                    raise LogError(f"chunk compression '{comp}' is not supported by the audit")
+                data = chunk_data(comp, bytes(body[o + 8 : o + 8 + rlen]), usize, off, dctx)
                 if crc and zlib.crc32(data) != crc:
                     raise LogError(f"chunk at byte {off} fails its CRC")
                 settle()

@@ -11,6 +11,7 @@ renamed at the end: a failed recover leaves no file behind.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import os
 import struct
@@ -18,13 +19,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import zstandard
 from mcap.records import Attachment, Channel, Chunk, Footer, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from mca_server.errors import LogError
 from mca_server.files import check_output, read_input
-from mca_server.log.reader import MAGIC, MAX_CHUNK_BYTES
+from mca_server.log.reader import MAGIC, chunk_data
 
 _OP_CHUNK_BYTE = b"\x06"
 #: Bytes of a chunk record besides its compression name and data: opcode, length, start and
@@ -174,11 +176,12 @@ def _record_at(raw: bytes, off: int) -> tuple[McapRecord | None, int]:
 
 
 def _chunk_records(chunk: Chunk) -> list[McapRecord] | None:
-    """The records of an intact chunk (its CRC checks), or None."""
-    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
-        return None
+    """The records of an intact chunk (its CRC checks), or None. Decompressed by the
+    reader's bounded ``chunk_data``, never by what a damaged frame header declares."""
     try:
-        return breakup_chunk(chunk, validate_crc=True)
+        dctx = zstandard.ZstdDecompressor()  # one each: recover may run in several threads
+        data = chunk_data(chunk.compression, chunk.data, chunk.uncompressed_size, 0, dctx)
+        return breakup_chunk(dataclasses.replace(chunk, compression="", data=data), True)
     except Exception:
         return None
 
