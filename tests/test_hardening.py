@@ -131,6 +131,21 @@ def test_3_a_drive_too_long_for_memory_is_refused_before_allocating(
     assert time.perf_counter() - t0 < 30  # refused up front (gross bound, loaded machine)
 
 
+def test_3_the_core_bounds_a_direct_run_by_the_same_memory(table: Path) -> None:
+    # `mca cue` checks first; a direct `_core` caller meets the core's own check, same bound
+    from mca_server.online import cue as cue_module
+
+    assert cue_module.MAX_OUTPUT_BYTES == _core.Cueing.MAX_OUTPUT_BYTES == 4 << 30
+    rows = np.array([[0.0, 0, 0, 9.81, 0, 0, 0], [99999.0, 0, 0, 9.81, 0, 0, 0]])
+    cueing = _core.Cueing(str(table), "mpc", 1000.0, False)
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match=r"99999001 ticks would take 15199848152 bytes"):
+        cueing.run(rows)
+    with pytest.raises(InputError, match=r"ticks would take .* more than the 4294967296 bytes"):
+        cueing.replay(10**12, np.zeros((0, 9)), [])
+    assert time.perf_counter() - t0 < 10  # refused up front (gross bound, loaded machine)
+
+
 # ----------------------------------------------------------------- 4. rejected samples
 
 

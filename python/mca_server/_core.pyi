@@ -173,6 +173,9 @@ class Cueing:
     engage ramp and no stale-input parking; ``True`` starts idle like the service.
     """
 
+    MAX_OUTPUT_BYTES: int  # the most bytes the commands of one run or replay may take
+    ROW_BYTES: int  # bytes of one 19-column command row
+
     def __new__(
         cls,
         table_path: str | PathLike[str],

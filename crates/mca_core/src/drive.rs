@@ -6,8 +6,27 @@ use crate::step::{step_with, NoEvents};
 use crate::table::Table;
 use crate::CoreError;
 
-/// Most ticks `cue_drive` produces (27.7 h at 1 kHz); beyond → error, not an allocation bomb.
-pub const MAX_DRIVE_TICKS: usize = 100_000_000;
+/// Most memory the commands of one drive may take (bytes): 4 GiB, 7.8 h at 1 kHz. A longer
+/// drive is refused before anything is allocated ([`CoreError::OutputTooLarge`]); `mca cue`
+/// reads this bound through the bindings (`_core.Cueing.MAX_OUTPUT_BYTES`).
+pub const MAX_OUTPUT_BYTES: u64 = 4 << 30;
+/// Bytes of one output row (19 `f64`).
+pub const ROW_BYTES: u64 = std::mem::size_of::<[f64; 19]>() as u64;
+
+/// `ticks` (a count of output rows, any float ≥ 0) as a `usize` if their commands fit in
+/// [`MAX_OUTPUT_BYTES`], else [`CoreError::OutputTooLarge`] naming the ticks and bytes.
+pub fn check_output(ticks: f64) -> Result<usize, CoreError> {
+    let bytes = ticks * ROW_BYTES as f64;
+    if bytes <= MAX_OUTPUT_BYTES as f64 {
+        return Ok(ticks as usize);
+    }
+    // float → int casts saturate: an absurd span shows as u64::MAX, still refused
+    Err(CoreError::OutputTooLarge {
+        ticks: ticks as u64,
+        bytes: bytes as u64,
+        limit_bytes: MAX_OUTPUT_BYTES,
+    })
+}
 
 /// Offline cueing of a whole drive: vehicle rows `[t, ax, ay, az, p, q, r]` at any rate,
 /// resampled by zero-order hold to the tick rate (at tick time t_k the latest row with
@@ -69,13 +88,7 @@ fn drive_by(
     if !(t0.is_finite() && t1.is_finite()) {
         return Err(CoreError::BadArgument("vehicle: t is not finite".into()));
     }
-    let span = ((t1 - t0) / tick_dt_s + 1e-9).floor();
-    if span >= MAX_DRIVE_TICKS as f64 {
-        return Err(CoreError::BadArgument(format!(
-            "vehicle: {span} ticks exceed the maximum {MAX_DRIVE_TICKS}"
-        )));
-    }
-    let n = span as usize + 1;
+    let n = check_output(((t1 - t0) / tick_dt_s + 1e-9).floor() + 1.0)?;
     out.clear();
     out.reserve(n);
     let mut next = 0;
@@ -150,6 +163,63 @@ mod tests {
         let e = cue_drive(&table, Algorithm::ExplicitMpc, DT, &bad, &mut out).unwrap_err();
         assert!(e.to_string().contains("row 5"), "{e}");
         assert!(cue_drive(&table, Algorithm::ExplicitMpc, DT, &[], &mut out).is_err());
+    }
+
+    #[test]
+    fn a_drive_whose_commands_would_not_fit_is_refused_before_allocating() {
+        let table = synth_table();
+        let rest = |t: f64| [t, 0.0, 0.0, 9.80665, 0.0, 0.0, 0.0];
+        let mut out = Vec::new();
+        // two rows 99 999 s apart: 99 999 001 ticks, 15.2 GB of commands
+        let e = cue_drive(
+            &table,
+            Algorithm::ExplicitMpc,
+            DT,
+            &[rest(0.0), rest(99_999.0)],
+            &mut out,
+        )
+        .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            matches!(
+                e,
+                CoreError::OutputTooLarge {
+                    ticks: 99_999_001,
+                    bytes: 15_199_848_152,
+                    ..
+                }
+            ),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("99999001 ticks") && msg.contains("15199848152 bytes"),
+            "{msg}"
+        );
+        assert!(msg.contains(&MAX_OUTPUT_BYTES.to_string()), "{msg}");
+        assert_eq!(out.capacity(), 0, "nothing allocated");
+        // an absurd span (1e300 s) saturates the figures and is refused the same way
+        let e = cue_drive(
+            &table,
+            Algorithm::ExplicitMpc,
+            DT,
+            &[rest(0.0), rest(1e300)],
+            &mut out,
+        )
+        .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                CoreError::OutputTooLarge {
+                    ticks: u64::MAX,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        // the bound itself: the last tick count that fits passes, one more does not
+        let fit = MAX_OUTPUT_BYTES / ROW_BYTES;
+        assert_eq!(check_output(fit as f64).unwrap(), fit as usize);
+        assert!(check_output(fit as f64 + 1.0).is_err());
     }
 
     /// The table's own law, handed in from outside.

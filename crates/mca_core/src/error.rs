@@ -10,11 +10,14 @@
 //! | the table variants (`BadMagic` … `IndexOutOfRange`, `Io`) | `TableError` |
 //! | `Config` | `ConfigError` |
 //! | `Transition` | `StateError` |
-//! | `BadArgument` | `InputError` |
+//! | `BadArgument`, `OutputTooLarge` | `InputError` |
 //! | `TreeBuild` | `BuildError` |
 //! | `WorkerPanic`, `Engine` | `McaError` |
 
 use std::path::PathBuf;
+
+/// Bytes in a GiB (for messages).
+const GIB: f64 = (1u64 << 30) as f64;
 
 /// Every failure of the core, one variant each, with a message naming what is wrong.
 #[derive(Debug, thiserror::Error)]
@@ -153,6 +156,24 @@ pub enum CoreError {
     /// A caller's argument is outside its domain; the message names the argument and value.
     #[error("invalid argument: {0}")]
     BadArgument(String),
+
+    /// The commands of a drive (or replay) would take more memory than the bound allows
+    /// (`drive::MAX_OUTPUT_BYTES`); refused before anything is allocated.
+    #[error(
+        "the output of {ticks} ticks would take {bytes} bytes ({:.1} GiB), more than the \
+         {limit_bytes} bytes ({:.0} GiB) one drive may produce; check the time column \
+         (seconds) or cut the drive",
+        *.bytes as f64 / GIB,
+        *.limit_bytes as f64 / GIB
+    )]
+    OutputTooLarge {
+        /// Output rows (ticks) the drive needs (saturated at `u64::MAX`).
+        ticks: u64,
+        /// Bytes they would take (saturated at `u64::MAX`).
+        bytes: u64,
+        /// The bound (`drive::MAX_OUTPUT_BYTES`).
+        limit_bytes: u64,
+    },
 
     /// The offline tree build could not produce a valid tree (message says why).
     #[error("tree build: {0}")]

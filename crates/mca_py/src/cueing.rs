@@ -40,6 +40,13 @@ pub struct PyCueing {
 
 #[pymethods]
 impl PyCueing {
+    /// Most memory the commands of one `run`/`replay` may take (bytes): the core's bound.
+    #[classattr]
+    const MAX_OUTPUT_BYTES: u64 = mca_core::drive::MAX_OUTPUT_BYTES;
+    /// Bytes of one output row (19 float64).
+    #[classattr]
+    const ROW_BYTES: u64 = mca_core::drive::ROW_BYTES;
+
     #[new]
     #[pyo3(signature = (table_path, algorithm = "mpc", tick_rate_hz = 1000.0, supervised = false))]
     fn new(

@@ -47,7 +47,7 @@ fn with_message(err: CoreError, msg: String) -> PyErr {
         | CoreError::Io { .. } => TableError::new_err(msg),
         CoreError::Config(_) => ConfigError::new_err(msg),
         CoreError::Transition { .. } => StateError::new_err(msg),
-        CoreError::BadArgument(_) => InputError::new_err(msg),
+        CoreError::BadArgument(_) | CoreError::OutputTooLarge { .. } => InputError::new_err(msg),
         CoreError::TreeBuild(_) => BuildError::new_err(msg),
         CoreError::WorkerPanic(_) | CoreError::Engine(_) => McaError::new_err(msg),
     }

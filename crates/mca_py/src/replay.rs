@@ -5,14 +5,14 @@
 //! that tick in row order, then one tick. Arguments are checked before anything runs.
 
 use mca_core::cueing::Cueing;
-use mca_core::drive::MAX_DRIVE_TICKS;
+use mca_core::drive::check_output;
 use mca_core::sample::{InputVerdict, PlatformCommand, TickInfo, VehicleSample};
 use mca_core::step::{step, StepEvents};
 use mca_core::supervisor::ControlRequest;
 use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::errors::input;
+use crate::errors::{input, to_py};
 use crate::names;
 use crate::samples::sample_from;
 
@@ -44,11 +44,7 @@ pub fn plan(
     inputs: &PyReadonlyArray2<'_, f64>,
     requests: &[(i64, String)],
 ) -> PyResult<Plan> {
-    if n_ticks > MAX_DRIVE_TICKS {
-        return Err(input(format!(
-            "n_ticks {n_ticks} exceeds the maximum {MAX_DRIVE_TICKS}"
-        )));
-    }
+    check_output(n_ticks as f64).map_err(to_py)?;
     let shape = inputs.shape();
     if shape.len() != 2 || shape[1] != INPUT_WIDTH {
         return Err(input(format!(

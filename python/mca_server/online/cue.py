@@ -38,10 +38,11 @@ TICK_RATE_HZ = 1000.0
 ALGORITHMS = ("mpc", "washout")
 
 
-#: Most memory the commands of one ``cue`` may take (bytes): 4 GiB, 7.8 h of drive at 1 kHz.
-MAX_OUTPUT_BYTES = 4 << 30
+#: Most memory the commands of one ``cue`` may take (bytes): 4 GiB, 7.8 h of drive at 1 kHz;
+#: the core's bound (``mca_core::drive::MAX_OUTPUT_BYTES``), which ``Cueing.run`` enforces too.
+MAX_OUTPUT_BYTES: int = _core.Cueing.MAX_OUTPUT_BYTES
 #: Bytes of one output row (19 float64).
-ROW_BYTES = 8 * 19
+ROW_BYTES: int = _core.Cueing.ROW_BYTES
 
 
 @dataclass(frozen=True)
