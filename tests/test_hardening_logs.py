@@ -122,6 +122,22 @@ def test_9_a_flipped_byte_costs_one_chunk_not_the_rest(tmp_path: Path, where: st
     assert json.loads(dict(next(iter(_metadata(tmp_path / "out.mcap"))))["json"]) == {}
 
 
+def test_9_a_damaged_first_chunk_costs_only_itself(tmp_path: Path) -> None:
+    # the first chunk holds every channel record; recover takes them from the summary
+    log = write_log(tmp_path / "f.mcap")
+    chunks = chunks_of(log)
+    data = bytearray(log.read_bytes())
+    offset, length = chunks[0]
+    data[offset + length // 2] ^= 0xFF
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    report = recover(bad, tmp_path / "out.mcap")
+    per_chunk = TICKS * 3 // len(chunks) + 3
+    assert report.skipped == 1 and report.complete
+    assert TICKS - per_chunk <= ticks_in(tmp_path / "out.mcap") == report.messages["/tick"]
+    assert report.total_messages >= 3 * TICKS - 2 * per_chunk, report.messages
+
+
 def test_9_a_zstd_frame_declaring_exabytes_is_a_damaged_chunk_not_a_memory_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

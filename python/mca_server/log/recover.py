@@ -5,8 +5,10 @@ record and attachment is written to a new, valid file (with summary and indexes)
 messages of a chunk are kept only if the whole chunk is intact (its CRC checks). A record
 that is cut short or damaged is skipped: reading resynchronises on the next intact chunk
 (a chunk opcode whose record parses and whose CRC checks), so one flipped byte costs one
-chunk, not the rest of the file. The output is written to a temporary file next to it and
-renamed at the end: a failed recover leaves no file behind.
+chunk, not the rest of the file. The schemas and channels of an intact summary section are
+taken first, so a damaged first chunk (which holds every channel record) costs only itself.
+The output is written to a temporary file next to it and renamed at the end: a failed
+recover leaves no file behind.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import dataclasses
 import io
 import os
 import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,6 +35,8 @@ _OP_CHUNK_BYTE = b"\x06"
 #: Bytes of a chunk record besides its compression name and data: opcode, length, start and
 #: end time, uncompressed size, CRC, the name's length, the data's length.
 _CHUNK_FIXED = 1 + 8 + 8 + 8 + 8 + 4 + 4 + 8
+#: Bytes of the footer record: opcode, length, summary start, summary offset start, CRC.
+_FOOTER_LEN = 1 + 8 + 8 + 8 + 4
 #: Record opcodes of MCAP (header 0x01 ... data end 0x0F); another byte is no record.
 _OPCODES = range(0x01, 0x10)
 
@@ -70,6 +75,7 @@ def recover(src: str | Path, dst: str | Path) -> RecoverReport:
     try:
         with open(partial, "wb") as fout:
             salvage = _Salvage(fout, report)
+            _summary_channels(raw, salvage)
             _walk(raw, salvage)
             salvage.writer.finish()  # type: ignore[no-untyped-call]
         if not salvage.channels and report.total_messages == 0 and report.metadata == 0:
@@ -130,6 +136,28 @@ class _Salvage:
             c.topic, c.message_encoding, sid, dict(c.metadata)
         )
         self.report.messages.setdefault(c.topic, 0)
+
+
+def _summary_channels(raw: bytes, salvage: _Salvage) -> None:
+    """Take the schemas and channels of the summary section first, if the footer is intact
+    and the summary's CRC checks: the writer puts every channel record in the first chunk,
+    and without this a damaged first chunk would cost every message of the file."""
+    at = len(raw) - len(MAGIC) - _FOOTER_LEN
+    if at < len(MAGIC) or raw[-len(MAGIC) :] != MAGIC:
+        return
+    footer, _ = _record_at(raw, at)
+    if not (isinstance(footer, Footer) and len(MAGIC) <= footer.summary_start < at):
+        return
+    covered = raw[footer.summary_start : at + _FOOTER_LEN - 4]  # up to the CRC field
+    if footer.summary_crc and zlib.crc32(covered) != footer.summary_crc:
+        return
+    off = footer.summary_start
+    while off < at:
+        record, off = _record_at(raw, off)
+        if record is None:
+            return
+        if isinstance(record, Schema | Channel):
+            salvage.add(record, None)
 
 
 def _walk(raw: bytes, salvage: _Salvage) -> None:
