@@ -168,17 +168,21 @@ mod tests {
     #[test]
     fn a_drive_whose_commands_would_not_fit_is_refused_before_allocating() {
         let table = synth_table();
-        let rest = |t: f64| [t, 0.0, 0.0, 9.80665, 0.0, 0.0, 0.0];
         let mut out = Vec::new();
+        let mut two_rows = |t1: f64| {
+            let rest = |t: f64| [t, 0.0, 0.0, 9.80665, 0.0, 0.0, 0.0];
+            let e = cue_drive(
+                &table,
+                Algorithm::ExplicitMpc,
+                DT,
+                &[rest(0.0), rest(t1)],
+                &mut out,
+            );
+            assert_eq!(out.capacity(), 0, "nothing allocated");
+            e.unwrap_err()
+        };
         // two rows 99 999 s apart: 99 999 001 ticks, 15.2 GB of commands
-        let e = cue_drive(
-            &table,
-            Algorithm::ExplicitMpc,
-            DT,
-            &[rest(0.0), rest(99_999.0)],
-            &mut out,
-        )
-        .unwrap_err();
+        let e = two_rows(99_999.0);
         let msg = e.to_string();
         assert!(
             matches!(
@@ -196,16 +200,8 @@ mod tests {
             "{msg}"
         );
         assert!(msg.contains(&MAX_OUTPUT_BYTES.to_string()), "{msg}");
-        assert_eq!(out.capacity(), 0, "nothing allocated");
         // an absurd span (1e300 s) saturates the figures and is refused the same way
-        let e = cue_drive(
-            &table,
-            Algorithm::ExplicitMpc,
-            DT,
-            &[rest(0.0), rest(1e300)],
-            &mut out,
-        )
-        .unwrap_err();
+        let e = two_rows(1e300);
         assert!(
             matches!(
                 e,
