@@ -260,6 +260,28 @@ def test_12_a_fifo_or_a_device_is_refused_not_read(tmp_path: Path, reader: str) 
     assert len(lines) == 2 and all("not a regular file" in line for line in lines), lines
 
 
+@pytest.mark.parametrize("reader", ["rust", "python"])
+def test_12_a_table_is_read_only_as_far_as_its_header_declares(
+    tmp_path: Path, table: Path, reader: str
+) -> None:
+    # a valid table, sparsely extended to 15 GiB (under the 16 GiB bound): refused from its
+    # header, unread; the child may map 3 GiB, so reading the file would fail there
+    huge = tmp_path / "huge.mcat"
+    huge.write_bytes(table.read_bytes())
+    os.truncate(huge, 15 << 30)
+    load = "_core.Table(p)" if reader == "rust" else "Table.load(p)"
+    code = (
+        "import resource, sys\nresource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))\n"
+        "from mca_server import Table, _core\nfrom mca_server.errors import TableError\n"
+        f"try:\n    {load.replace('p', 'sys.argv[1]')}\nexcept TableError as e:\n    print(e)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(huge)],
+                          capture_output=True, text=True, timeout=60, check=False)  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    line = proc.stdout.strip()
+    assert str(huge) in line and "trailing bytes" in line and str(15 << 30) in line, line
+
+
 # ----------------------------------------------------------------- 13. service.prefix
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 from mca_server.errors import McaError
@@ -17,13 +18,22 @@ from mca_server.errors import McaError
 TEXT_LIMIT_BYTES = 256 * 1024 * 1024
 #: Largest region table or MCAP log read (bytes).
 BINARY_LIMIT_BYTES = 16 * 1024 * 1024 * 1024
+#: Bytes a ``check_head`` of ``read_input`` sees (a table's header and CRC are 76).
+HEAD_BYTES = 4096
 
 
 def read_input(
-    path: str | Path, what: str, error: type[McaError], limit_bytes: int = BINARY_LIMIT_BYTES
+    path: str | Path,
+    what: str,
+    error: type[McaError],
+    limit_bytes: int = BINARY_LIMIT_BYTES,
+    check_head: Callable[[bytes, int], int] | None = None,
 ) -> bytes:
     """The bytes of the regular file ``path``; ``error`` naming ``what`` and the file if it
-    cannot be opened, is not a regular file or is larger than ``limit_bytes``."""
+    cannot be opened, is not a regular file or is larger than ``limit_bytes``.
+    ``check_head(first bytes, file size)``, if given, sees the first ``HEAD_BYTES`` before
+    the rest is read: it returns the most bytes to read (e.g. the size the file's header
+    declares) or raises ``error`` to refuse the file, the message prefixed with the file."""
     p = Path(path)
     try:
         # O_NONBLOCK: opening a FIFO without a writer must not block; a regular file ignores it
@@ -40,7 +50,14 @@ def read_input(
                 "bytes a reader accepts"
             )
         try:
-            data = fh.read(limit_bytes + 1)
+            bound = limit_bytes
+            if check_head:
+                try:
+                    bound = min(bound, check_head(fh.read(HEAD_BYTES), info.st_size))
+                except error as exc:
+                    raise error(f"{p}: {exc}") from None
+                fh.seek(0)
+            data = fh.read(bound + 1)  # one more: a file that grew is seen
         except OSError as exc:
             raise error(f"cannot read {what} '{p}': {exc.strerror}") from None
     if len(data) > limit_bytes:

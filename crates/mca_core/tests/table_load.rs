@@ -168,3 +168,39 @@ fn an_unknown_array_entry_is_ignored() {
     });
     Table::from_bytes(&bytes).expect("unknown arrays are ignored");
 }
+
+/// `load` reads the header first and refuses a file whose size it does not declare before
+/// reading the rest: a valid table extended (sparsely) to 15 GiB is refused at once, not
+/// read into memory, and a cut one names the part cut short.
+#[test]
+fn load_refuses_a_size_the_header_does_not_declare_before_reading_it() {
+    let dir = std::env::temp_dir().join(format!("mca_core_table_size_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let valid = encode(&[heave()]);
+    let path = dir.join("huge.mcat");
+    let file = std::fs::File::create(&path).expect("create");
+    std::io::Write::write_all(&mut &file, &valid).expect("write");
+    file.set_len(15 << 30).expect("sparse extension"); // no disk blocks, a 15 GiB size
+    let t0 = std::time::Instant::now();
+    let e = Table::load(&path).expect_err("trailing bytes");
+    assert!(
+        matches!(e, CoreError::TrailingBytes { expected, actual: 16_106_127_360 }
+            if expected == valid.len() as u64),
+        "{e:?}"
+    );
+    assert!(t0.elapsed().as_secs() < 5, "refused without reading 15 GiB");
+    let cut = dir.join("cut.mcat");
+    std::fs::write(&cut, &valid[..valid.len() - 9]).expect("write");
+    let e = Table::load(&cut).expect_err("truncated");
+    assert!(
+        matches!(
+            e,
+            CoreError::Truncated {
+                what: "payload",
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    std::fs::remove_dir_all(&dir).expect("cleanup");
+}

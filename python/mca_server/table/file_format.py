@@ -224,7 +224,7 @@ def _json_default(obj: Any) -> Any:
 def read(path: str | Path) -> tuple[TableHeader, dict[str, Any], list[AxisTable]]:
     """Read and check a table file: (header, resolved config dict, axis tables)."""
     p = Path(path)
-    data = read_input(p, "table", TableError)
+    data = read_input(p, "table", TableError, check_head=framing)
     try:
         return read_bytes(data)
     except TableError as exc:
@@ -240,30 +240,39 @@ def read_bytes(data: bytes) -> tuple[TableHeader, dict[str, Any], list[AxisTable
         raise TableError(f"bad table: {type(exc).__name__}: {exc}") from None
 
 
-def _read_bytes(data: bytes) -> tuple[TableHeader, dict[str, Any], list[AxisTable]]:
-    if data[: len(MAGIC)] != MAGIC[: min(len(data), len(MAGIC))]:
-        raise TableError(f"bad magic {data[:8]!r}, expected {MAGIC!r} (not an .mcat table)")
-    if len(data) < HEADER_LEN + CRC_LEN:
+def framing(head: bytes, size: int) -> int:
+    """Magic, version and the file length the header declares (returned), checked against
+    the file's ``size``: ``head`` is the whole file or at least its first ``HEADER_LEN +
+    CRC_LEN`` bytes, so ``read`` refuses a file of the wrong size before reading it."""
+    if head[: len(MAGIC)] != MAGIC[: min(len(head), len(MAGIC))]:
+        raise TableError(f"bad magic {head[:8]!r}, expected {MAGIC!r} (not an .mcat table)")
+    if min(size, len(head)) < HEADER_LEN + CRC_LEN:
         raise TableError(
-            f"truncated: file is {len(data)} bytes, shorter than the "
+            f"truncated: file is {min(size, len(head))} bytes, shorter than the "
             f"{HEADER_LEN + CRC_LEN}-byte header and CRC"
         )
-    _, major, minor, meta_len, payload_len, raw_hash, raw_producer = HEADER.unpack_from(data)
+    _, major, minor, meta_len, payload_len, _, _ = HEADER.unpack_from(head)
     if major != FORMAT_MAJOR:
         raise TableError(
             f"unsupported format version {major}.{minor} (this reader reads {FORMAT_MAJOR}.x)"
         )
-    payload_at = align8(HEADER_LEN + meta_len)
-    expected = payload_at + payload_len + CRC_LEN
-    if len(data) < expected:
+    expected: int = align8(HEADER_LEN + meta_len) + payload_len + CRC_LEN
+    if size < expected:
         raise TableError(
-            f"truncated: expected {expected} bytes (from the header), file is {len(data)} bytes"
+            f"truncated: expected {expected} bytes (from the header), file is {size} bytes"
         )
-    if len(data) > expected:
+    if size > expected:
         raise TableError(
             f"trailing bytes: expected {expected} bytes (from the header), "
-            f"file is {len(data)} bytes ({len(data) - expected} extra)"
+            f"file is {size} bytes ({size - expected} extra)"
         )
+    return expected
+
+
+def _read_bytes(data: bytes) -> tuple[TableHeader, dict[str, Any], list[AxisTable]]:
+    expected = framing(data, len(data))
+    _, major, minor, meta_len, payload_len, raw_hash, raw_producer = HEADER.unpack_from(data)
+    payload_at = align8(HEADER_LEN + meta_len)
     (stored_crc,) = struct.unpack_from("<I", data, expected - CRC_LEN)
     crc = zlib.crc32(memoryview(data)[: expected - CRC_LEN])
     if crc != stored_crc:

@@ -65,42 +65,12 @@ impl Table {
     /// Arrays equal bit for bit across axes (surge and sway of a symmetric platform) are
     /// kept once in memory ([`AxisTable::shares_arrays_with`]).
     pub fn from_bytes(bytes: &[u8]) -> Result<Table, CoreError> {
-        let actual = bytes.len() as u64;
-        if bytes.len() < MAGIC.len() || bytes[..MAGIC.len()] != MAGIC {
-            let mut found = [0u8; 8];
-            let n = bytes.len().min(8);
-            found[..n].copy_from_slice(&bytes[..n]);
-            if bytes.len() < MAGIC.len() && bytes == &MAGIC[..bytes.len()] {
-                return Err(truncated("header", (HEADER_LEN + CRC_LEN) as u64, actual));
-            }
-            return Err(CoreError::BadMagic { found });
-        }
-        if bytes.len() < HEADER_LEN + CRC_LEN {
-            return Err(truncated("header", (HEADER_LEN + CRC_LEN) as u64, actual));
-        }
-        let major = read_u16(bytes, 8);
-        if major != FORMAT_MAJOR {
-            return Err(CoreError::UnsupportedVersion { major });
-        }
-        let format_minor = read_u16(bytes, 10);
-        let meta_len = u64::from(read_u32(bytes, 12));
-        let payload_len = read_u64(bytes, 16);
-        let payload_at = align8(HEADER_LEN as u64 + meta_len);
-        let expected = payload_at
-            .checked_add(payload_len)
-            .and_then(|v| v.checked_add(CRC_LEN as u64))
-            .ok_or_else(|| truncated("payload", u64::MAX, actual))?;
-        if actual < expected {
-            let what = if actual < HEADER_LEN as u64 + meta_len {
-                "metadata"
-            } else {
-                "payload"
-            };
-            return Err(truncated(what, expected, actual));
-        }
-        if actual > expected {
-            return Err(CoreError::TrailingBytes { expected, actual });
-        }
+        let Framing {
+            format_minor,
+            meta_len,
+            payload_len,
+            payload_at,
+        } = framing(bytes, bytes.len() as u64)?;
         // From here on every offset below `expected` is in the file.
         let body_len = bytes.len() - CRC_LEN;
         let stored = read_u32(bytes, body_len);
@@ -131,7 +101,8 @@ impl Table {
     }
 
     /// Read and validate a table file: a regular file of at most [`MAX_TABLE_BYTES`] (a FIFO
-    /// or a device is refused, never read).
+    /// or a device is refused, never read) whose size is the one its header declares (checked
+    /// before the rest of the file is read).
     pub fn load(path: &Path) -> Result<Table, CoreError> {
         use std::io::Read as _;
         use std::os::unix::fs::OpenOptionsExt as _;
@@ -156,15 +127,18 @@ impl Table {
                 info.len()
             )));
         }
-        let mut bytes = Vec::with_capacity(info.len() as usize);
-        file.take(MAX_TABLE_BYTES + 1)
+        // the header first: a file whose size it does not declare is refused unread
+        let size = info.len();
+        let mut bytes = Vec::with_capacity(HEADER_LEN + CRC_LEN);
+        (&file)
+            .take((HEADER_LEN + CRC_LEN) as u64)
             .read_to_end(&mut bytes)
             .map_err(fail)?;
-        if bytes.len() as u64 > MAX_TABLE_BYTES {
-            return Err(refuse(format!(
-                "grew beyond {MAX_TABLE_BYTES} bytes while read"
-            )));
-        }
+        framing(&bytes, size)?;
+        bytes.reserve_exact(size as usize - bytes.len());
+        file.take(size - bytes.len() as u64 + 1) // one more: a file that grew is refused
+            .read_to_end(&mut bytes)
+            .map_err(fail)?;
         Table::from_bytes(&bytes)
     }
 
@@ -217,6 +191,63 @@ impl Table {
         self.config = meta.config;
         Ok(self)
     }
+}
+
+/// What the fixed header declares about the file's layout.
+struct Framing {
+    format_minor: u16,
+    meta_len: u64,
+    payload_len: u64,
+    payload_at: u64,
+}
+
+/// Magic, format version and the file length the header declares, checked against the
+/// file's `actual` length: `head` is the whole file or at least its first
+/// `HEADER_LEN + CRC_LEN` bytes (so [`Table::load`] can refuse a file of the wrong size
+/// before reading it).
+fn framing(head: &[u8], actual: u64) -> Result<Framing, CoreError> {
+    if head.len() < MAGIC.len() || head[..MAGIC.len()] != MAGIC {
+        let mut found = [0u8; 8];
+        let n = head.len().min(8);
+        found[..n].copy_from_slice(&head[..n]);
+        if head.len() < MAGIC.len() && head == &MAGIC[..head.len()] {
+            return Err(truncated("header", (HEADER_LEN + CRC_LEN) as u64, actual));
+        }
+        return Err(CoreError::BadMagic { found });
+    }
+    if actual < (HEADER_LEN + CRC_LEN) as u64 || head.len() < HEADER_LEN + CRC_LEN {
+        let have = actual.min(head.len() as u64); // a file that shrank while being read
+        return Err(truncated("header", (HEADER_LEN + CRC_LEN) as u64, have));
+    }
+    let major = read_u16(head, 8);
+    if major != FORMAT_MAJOR {
+        return Err(CoreError::UnsupportedVersion { major });
+    }
+    let format_minor = read_u16(head, 10);
+    let meta_len = u64::from(read_u32(head, 12));
+    let payload_len = read_u64(head, 16);
+    let payload_at = align8(HEADER_LEN as u64 + meta_len);
+    let expected = payload_at
+        .checked_add(payload_len)
+        .and_then(|v| v.checked_add(CRC_LEN as u64))
+        .ok_or_else(|| truncated("payload", u64::MAX, actual))?;
+    if actual < expected {
+        let what = if actual < HEADER_LEN as u64 + meta_len {
+            "metadata"
+        } else {
+            "payload"
+        };
+        return Err(truncated(what, expected, actual));
+    }
+    if actual > expected {
+        return Err(CoreError::TrailingBytes { expected, actual });
+    }
+    Ok(Framing {
+        format_minor,
+        meta_len,
+        payload_len,
+        payload_at,
+    })
 }
 
 fn truncated(what: &'static str, expected: u64, actual: u64) -> CoreError {
