@@ -71,7 +71,7 @@ impl Table {
             payload_len,
             payload_at,
         } = framing(bytes, bytes.len() as u64)?;
-        // From here on every offset below `expected` is in the file.
+        // From here on the file has exactly the declared length: every offset below it is in it.
         let body_len = bytes.len() - CRC_LEN;
         let stored = read_u32(bytes, body_len);
         let computed = crc32fast::hash(&bytes[..body_len]);
