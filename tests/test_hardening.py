@@ -131,6 +131,21 @@ def test_3_a_drive_too_long_for_memory_is_refused_before_allocating(
     assert time.perf_counter() - t0 < 30  # refused up front (gross bound, loaded machine)
 
 
+def test_3_the_core_bounds_a_direct_run_by_the_same_memory(table: Path) -> None:
+    # `mca cue` checks first; a direct `_core` caller meets the core's own check, same bound
+    from mca_server.online import cue as cue_module
+
+    assert cue_module.MAX_OUTPUT_BYTES == _core.Cueing.MAX_OUTPUT_BYTES == 4 << 30
+    rows = np.array([[0.0, 0, 0, 9.81, 0, 0, 0], [99999.0, 0, 0, 9.81, 0, 0, 0]])
+    cueing = _core.Cueing(str(table), "mpc", 1000.0, False)
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match=r"99999001 ticks would take 15199848152 bytes"):
+        cueing.run(rows)
+    with pytest.raises(InputError, match=r"ticks would take .* more than the 4294967296 bytes"):
+        cueing.replay(10**12, np.zeros((0, 9)), [])
+    assert time.perf_counter() - t0 < 10  # refused up front (gross bound, loaded machine)
+
+
 # ----------------------------------------------------------------- 4. rejected samples
 
 
@@ -243,6 +258,28 @@ def test_12_a_fifo_or_a_device_is_refused_not_read(tmp_path: Path, reader: str) 
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
     lines = proc.stdout.splitlines()
     assert len(lines) == 2 and all("not a regular file" in line for line in lines), lines
+
+
+@pytest.mark.parametrize("reader", ["rust", "python"])
+def test_12_a_table_is_read_only_as_far_as_its_header_declares(
+    tmp_path: Path, table: Path, reader: str
+) -> None:
+    # a valid table, sparsely extended to 15 GiB (under the 16 GiB bound): refused from its
+    # header, unread; the child may map 3 GiB, so reading the file would fail there
+    huge = tmp_path / "huge.mcat"
+    huge.write_bytes(table.read_bytes())
+    os.truncate(huge, 15 << 30)
+    load = "_core.Table(p)" if reader == "rust" else "Table.load(p)"
+    code = (
+        "import resource, sys\nresource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))\n"
+        "from mca_server import Table, _core\nfrom mca_server.errors import TableError\n"
+        f"try:\n    {load.replace('p', 'sys.argv[1]')}\nexcept TableError as e:\n    print(e)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(huge)],
+                          capture_output=True, text=True, timeout=60, check=False)  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    line = proc.stdout.strip()
+    assert str(huge) in line and "trailing bytes" in line and str(15 << 30) in line, line
 
 
 # ----------------------------------------------------------------- 13. service.prefix
