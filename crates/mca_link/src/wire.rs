@@ -304,19 +304,24 @@ mod tests {
         assert!(err.to_string().contains("version 2 is not supported"));
     }
 
+    /// A header whose fields all differ.
+    fn header() -> CommandHeader {
+        CommandHeader {
+            state: 2,
+            seq: 7,
+            tick: 9,
+            stamp_ns: -3,
+            input_seq: 5,
+        }
+    }
+
     #[test]
     fn a_command_puts_each_field_at_its_documented_offset() {
         let mut row = [0.0; 19];
         for (k, v) in row.iter_mut().enumerate() {
             *v = k as f64 + 0.5;
         }
-        let h = CommandHeader {
-            state: 2,
-            seq: 7,
-            tick: 9,
-            stamp_ns: -3,
-            input_seq: 5,
-        };
+        let h = header();
         let b = encode_platform_command(&h, &row);
         assert_eq!(&b[..6], &[0, 1, 0, 0, 1, 2]);
         assert_eq!(&b[6..12], &[0; 6], "padding is zero");
@@ -331,13 +336,7 @@ mod tests {
 
     #[test]
     fn an_actuator_command_puts_each_field_at_its_documented_offset() {
-        let h = CommandHeader {
-            state: 2,
-            seq: 7,
-            tick: 9,
-            stamp_ns: -3,
-            input_seq: 5,
-        };
+        let h = header();
         let a = Actuators {
             length_m: std::array::from_fn(|i| 1.0 + i as f64),
             rate_m_s: std::array::from_fn(|i| -0.5 * i as f64),

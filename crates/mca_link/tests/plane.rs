@@ -40,6 +40,15 @@ fn pump_until_idle(plane: &Plane, sent: &mut Vec<Vec<u8>>) -> Vec<LogRecord> {
     plane.log().drain(usize::MAX)
 }
 
+/// Engage (the verdict comes back accepted), then stop the engine.
+fn engage_then_stop(plane: &Plane) {
+    let verdict = plane
+        .request(ControlRequest::Engage, Duration::from_secs(2))
+        .expect("verdict");
+    assert!(verdict.accepted);
+    plane.engine().stop().expect("stop");
+}
+
 #[test]
 fn every_sample_is_applied_logged_and_every_tick_published_in_order() {
     let plane = Arc::new(Plane::new(engine(4096), 4096, 1 << 16));
@@ -64,11 +73,7 @@ fn every_sample_is_applied_logged_and_every_tick_published_in_order() {
         }
         std::thread::sleep(Duration::from_micros(500));
     }
-    let verdict = plane
-        .request(ControlRequest::Engage, Duration::from_secs(2))
-        .expect("verdict");
-    assert!(verdict.accepted);
-    plane.engine().stop().expect("stop");
+    engage_then_stop(&plane);
     plane.finish();
     let sent = pump.join().expect("pump");
     let records = plane.log().drain(usize::MAX);
@@ -187,11 +192,7 @@ fn on_the_tick_thread_every_command_is_published_in_order_and_events_still_logge
         plane.ingest(&motion(seq, 0.5), monotonic_ns());
         std::thread::sleep(Duration::from_micros(500));
     }
-    let verdict = plane
-        .request(ControlRequest::Engage, Duration::from_secs(2))
-        .expect("verdict");
-    assert!(verdict.accepted);
-    plane.engine().stop().expect("stop");
+    engage_then_stop(&plane);
     plane.stop_publishing_on_tick();
     plane.finish();
     pump.join().expect("pump");
