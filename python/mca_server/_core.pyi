@@ -8,13 +8,15 @@ build failed), ``McaError`` (OS failure, a worker thread panicked). The one mapp
 ``crates/mca_py/src/errors.rs``.
 """
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from os import PathLike
 from pathlib import Path
 from typing import Any, Self, final
 
 import numpy as np
 from numpy.typing import NDArray
+
+from mca_server.log.recorder import RecorderStats
 
 __all__ = [
     "COMMAND_COLUMNS",
@@ -26,6 +28,7 @@ __all__ = [
     "Hexapod",
     "Link",
     "Query",
+    "McapLog",
     "Table",
     "__version__",
     "axis_bounds",
@@ -464,3 +467,58 @@ def decode_vehicle_motion(
 ) -> tuple[int, int, list[float], list[float]]:
     """The data plane's ``VehicleMotion`` decoder: (seq, stamp_ns, specific_force,
     angular_rate); ProtocolError when the size, header or version is wrong."""
+
+@final
+class McapLog:
+    """The MCAP log written by a Rust thread (crate ``mca_log``): the file of the Python
+    ``Recorder`` (``mca_server.log.recorder``), with its producer methods.
+
+    ``channels`` are ``(topic, schema name, schema encoding, schema bytes, message
+    encoding)`` (``mca_server.log.channels.log_channels()``), registered in order;
+    ``metadata`` maps record names to string dictionaries and follows the ``mca`` record
+    (``version``, ``monotonic_to_unix_offset_ns``); ``attachments`` are ``(name, media type,
+    data)``. All of them are written and flushed before the constructor returns. Messages
+    are zstd-chunked and flushed every ``flush_interval_s``. ``put*`` never block: a record
+    that does not fit in the ``max_queue`` queue is counted in ``dropped``. Times are
+    CLOCK_MONOTONIC ns. LogError if the file cannot be created or written, or a topic has no
+    channel; InputError for a bad argument.
+    """
+
+    def __new__(
+        cls,
+        path: str | PathLike[str],
+        channels: Sequence[tuple[str, str, str, bytes, str]],
+        metadata: Mapping[str, Mapping[str, str]] | None,
+        attachments: Sequence[tuple[str, str, bytes]],
+        library: str,
+        flush_interval_s: float = 0.05,
+        *,
+        version: str = "",
+        chunk_size: int = 262144,
+        max_queue: int = 65536,
+    ) -> Self: ...
+    def put(self, topic: str, time_ns: int, data: bytes, publish_ns: int | None = None) -> None:
+        """Log one message."""
+    def put_many(
+        self,
+        topic: str,
+        times_ns: Sequence[int],
+        datas: Sequence[bytes],
+        publish_ns: Sequence[int] | None = None,
+    ) -> None:
+        """Log a batch of messages of one topic."""
+    def put_json(self, topic: str, time_ns: int, obj: Any) -> None:
+        """Log one JSON message (compact ``json.dumps``)."""
+    @property
+    def dropped(self) -> int:
+        """Records not taken so far (queue full, or the log closed)."""
+    @property
+    def native_id(self) -> int | None:
+        """The OS thread id of the writer thread."""
+    @property
+    def path(self) -> Path: ...
+    def close(self) -> RecorderStats:
+        """Write what is queued, finish the file (summary, indexes) and close it (GIL
+        released); again: the same stats."""
+    def __enter__(self) -> Self: ...
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None: ...

@@ -10,6 +10,7 @@ mod engine;
 mod errors;
 mod kinematics;
 mod link;
+mod mcap_log;
 mod names;
 mod replay;
 mod rows;
@@ -46,5 +47,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<link::PyQuery>()?;
     m.add_function(wrap_pyfunction!(link::encode_platform_command, m)?)?;
     m.add_function(wrap_pyfunction!(link::decode_vehicle_motion, m)?)?;
+    m.add_class::<mcap_log::PyMcapLog>()?;
     Ok(())
 }

@@ -44,52 +44,10 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from mca_server.errors import LogError
+from mca_server.log.channels import CDR_TOPICS, JSON_TOPICS, LIBRARY, PROFILE, log_channels
 from mca_server.version import __version__
-from mca_server.wire import protocol
 
-PROFILE = "ros2"
-LIBRARY = f"mca-server/{__version__}"
-
-#: topic → ROS 2 type name of the CDR channels.
-CDR_TOPICS = {
-    "/vehicle/motion": "mca_msgs/msg/ReceivedMotion",
-    "/platform/command": "mca_msgs/msg/PlatformCommand",
-    "/tick": "mca_msgs/msg/TickTiming",
-    "/platform/actuators": "mca_msgs/msg/ActuatorCommand",
-}
-
-_EVENT_SCHEMA = {
-    "type": "object",
-    "properties": {
-        "kind": {"type": "string", "description": "state | request | fault | info | ..."},
-        "tick": {"type": "integer"},
-        "time_ns": {"type": "integer", "description": "CLOCK_MONOTONIC ns"},
-    },
-    "required": ["kind"],
-    "additionalProperties": True,
-}
-_REJECTED_SCHEMA = {
-    "type": "object",
-    "properties": {
-        "seq": {"type": "integer"},
-        "reason": {"type": "string"},
-        "receive_ns": {"type": "integer"},
-        "bytes": {"type": "integer"},
-    },
-    "required": ["reason"],
-    "additionalProperties": True,
-}
-_STATUS_SCHEMA = {
-    "type": "object",
-    "properties": {"state": {"type": "string"}, "tick": {"type": "integer"}},
-    "additionalProperties": True,
-}
-#: topic → (schema name, JSON schema) of the JSON channels.
-JSON_TOPICS: dict[str, tuple[str, dict[str, Any]]] = {
-    "/input/rejected": ("mca.RejectedSample", _REJECTED_SCHEMA),
-    "/events": ("mca.Event", _EVENT_SCHEMA),
-    "/status": ("mca.Status", _STATUS_SCHEMA),
-}
+__all__ = ["CDR_TOPICS", "JSON_TOPICS", "LIBRARY", "PROFILE", "Recorder", "RecorderStats"]
 
 
 @dataclass
@@ -100,6 +58,7 @@ class RecorderStats:
     messages: dict[str, int] = field(default_factory=dict)
     flushes: int = 0
     dropped: int = 0
+    longest_flush_s: float = 0.0  # wall time of the longest flush (chunk close + write)
 
 
 _STOP = object()
@@ -134,13 +93,9 @@ class Recorder:
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._channels: dict[str, int] = {}
-        for topic, type_name in CDR_TOPICS.items():
-            text = protocol.SCHEMAS[type_name][0]
-            sid = self._writer.register_schema(type_name, "ros2msg", text.encode())
-            self._channels[topic] = self._writer.register_channel(topic, "cdr", sid)
-        for topic, (name, schema) in JSON_TOPICS.items():
-            sid = self._writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
-            self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+        for topic, schema_name, schema_encoding, schema, message_encoding in log_channels():
+            sid = self._writer.register_schema(schema_name, schema_encoding, schema)
+            self._channels[topic] = self._writer.register_channel(topic, message_encoding, sid)
         meta = {"mca": {"version": __version__, "monotonic_to_unix_offset_ns": str(self.offset_ns)}}
         meta.update({k: dict(v) for k, v in (metadata or {}).items()})
         for name, record in meta.items():
@@ -220,8 +175,11 @@ class Recorder:
                 if item is not None:
                     self._write_item(item)
                 if time.monotonic() >= next_flush:
+                    flush_start = time.perf_counter()
                     self._writer.flush()  # type: ignore[no-untyped-call]
                     self._spill_chunk_indexes()
+                    took_s = time.perf_counter() - flush_start
+                    self.stats.longest_flush_s = max(self.stats.longest_flush_s, took_s)
                     self.stats.flushes += 1
                     next_flush = time.monotonic() + self.flush_interval_s
             # drain what is left, then finish the file

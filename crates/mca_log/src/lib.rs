@@ -1,0 +1,24 @@
+//! The MCAP log of `mca serve`, written from Rust: the same file as the Python recorder
+//! (`mca_server.log.recorder`), so that the data plane's records never go through Python.
+//!
+//! - [`McapLog`]: the writer ([`McapLog::create`] with a [`LogSpec`], [`McapLog::write`],
+//!   [`McapLog::flush`], [`McapLog::finish`]).
+//! - [`LogThread`]: a `McapLog` on its own thread, fed through a bounded queue
+//!   ([`LogThread::spawn`] → [`LogSender::push`], never blocking) or by a drain function
+//!   ([`LogThread::spawn_drain`]), flushed every `flush_interval`, finished at
+//!   [`LogThread::stop`].
+//!
+//! A flush closes the current zstd chunk and hands the file to the OS, so a `kill -9` loses
+//! at most about one flush interval, and `mca log recover` turns the cut file into a valid
+//! one. Memory is flat but for one chunk index per chunk that the mcap writer keeps for the
+//! summary (about 0.3 KB per chunk: ~4 MB per 10 minutes at a 50 ms flush).
+
+mod error;
+mod spec;
+mod thread;
+mod writer;
+
+pub use error::LogError;
+pub use spec::{AttachmentSpec, ChannelSpec, LogSpec, DEFAULT_CHUNK_SIZE_BYTES, PROFILE};
+pub use thread::{LogSender, LogThread, Record, DEFAULT_FLUSH_INTERVAL};
+pub use writer::{ChannelId, LogStats, McapLog};

@@ -1,0 +1,293 @@
+//! [`LogThread`]: a [`McapLog`] on a thread of its own, flushed every `flush_interval`.
+//!
+//! Producers never block and never touch the file. Records arrive either through the
+//! bounded queue of [`LogThread::spawn`] ([`LogSender::push`] is a try-push: a record that
+//! does not fit is counted in `dropped`), or from a caller's drain function
+//! ([`LogThread::spawn_drain`]) that the thread calls every `poll_interval`, for a producer
+//! that keeps its own bounded queue (the data plane's `LogQueue`) and counts its own drops.
+//! [`LogThread::stop`] writes what is queued, finishes the file and returns its stats.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TryRecvError, TrySendError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crate::error::LogError;
+use crate::writer::{ChannelId, LogStats, McapLog};
+
+/// One message for the log; times are `CLOCK_MONOTONIC` ns.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Record {
+    pub channel: ChannelId,
+    pub log_ns: u64,
+    pub publish_ns: u64,
+    pub data: Vec<u8>,
+}
+
+/// The flush interval of the Python recorder (and `service.flush_interval_s`'s default).
+pub const DEFAULT_FLUSH_INTERVAL: Duration = Duration::from_millis(50);
+
+/// Records taken from the queue between two looks at the clock.
+const BATCH: usize = 4096;
+
+/// Calls of a drain function at stop, at most.
+const FINAL_DRAINS: usize = 64;
+
+enum Msg {
+    Record(Record),
+    Stop,
+}
+
+struct Shared {
+    stop: AtomicBool,
+    dropped: AtomicU64,
+    /// The writer thread's OS thread id (0 until it has started).
+    tid: AtomicU64,
+}
+
+/// The producers' end of [`LogThread::spawn`]'s queue (cheap to clone).
+#[derive(Clone)]
+pub struct LogSender {
+    tx: SyncSender<Msg>,
+    shared: Arc<Shared>,
+}
+
+impl LogSender {
+    /// Queue a record without blocking; false (and counted) when the queue is full or the
+    /// writer has stopped.
+    pub fn push(&self, record: Record) -> bool {
+        match self.tx.try_send(Msg::Record(record)) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+        }
+    }
+
+    /// Records not taken so far.
+    pub fn dropped(&self) -> u64 {
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// A producer's drain function: appends the records waiting.
+type DrainFn = Box<dyn FnMut(&mut Vec<Record>) + Send>;
+
+/// Where the thread's records come from.
+enum Source {
+    Queue {
+        rx: mpsc::Receiver<Msg>,
+    },
+    Drain {
+        drain: DrainFn,
+        poll_interval: Duration,
+    },
+}
+
+/// A log being written by its own thread.
+pub struct LogThread {
+    handle: Option<JoinHandle<Result<LogStats, LogError>>>,
+    shared: Arc<Shared>,
+    /// Kept to wake a queue-fed thread at stop.
+    stop_tx: Option<SyncSender<Msg>>,
+    path: std::path::PathBuf,
+}
+
+impl LogThread {
+    /// Run `log` on a thread fed by a bounded queue of `capacity` records.
+    pub fn spawn(
+        log: McapLog,
+        flush_interval: Duration,
+        capacity: usize,
+    ) -> Result<(LogThread, LogSender), LogError> {
+        let (tx, rx) = mpsc::sync_channel(capacity.max(1));
+        let thread = Self::start(log, flush_interval, Source::Queue { rx }, Some(tx.clone()))?;
+        let sender = LogSender {
+            tx,
+            shared: thread.shared.clone(),
+        };
+        Ok((thread, sender))
+    }
+
+    /// Run `log` on a thread that calls `drain` every `poll_interval` (and at stop until it
+    /// gives nothing); `drain` appends the records waiting to the vector it is given.
+    pub fn spawn_drain(
+        log: McapLog,
+        flush_interval: Duration,
+        poll_interval: Duration,
+        drain: impl FnMut(&mut Vec<Record>) + Send + 'static,
+    ) -> Result<LogThread, LogError> {
+        let source = Source::Drain {
+            drain: Box::new(drain),
+            poll_interval,
+        };
+        Self::start(log, flush_interval, source, None)
+    }
+
+    fn start(
+        log: McapLog,
+        flush_interval: Duration,
+        source: Source,
+        stop_tx: Option<SyncSender<Msg>>,
+    ) -> Result<LogThread, LogError> {
+        let shared = Arc::new(Shared {
+            stop: AtomicBool::new(false),
+            dropped: AtomicU64::new(0),
+            tid: AtomicU64::new(0),
+        });
+        let path = log.path().to_path_buf();
+        let inner = shared.clone();
+        let handle = std::thread::Builder::new()
+            .name("mca-log".into())
+            .spawn(move || {
+                inner.tid.store(os_thread_id(), Ordering::Relaxed);
+                run(log, flush_interval, source, &inner)
+            })
+            .map_err(|e| LogError::Thread {
+                path: path.clone(),
+                what: e.to_string(),
+            })?;
+        Ok(LogThread {
+            handle: Some(handle),
+            shared,
+            stop_tx,
+            path,
+        })
+    }
+
+    /// Records not taken so far (queue mode; a drain source counts its own).
+    pub fn dropped(&self) -> u64 {
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+
+    /// The writer thread's OS thread id (Linux tid), once it has started.
+    pub fn native_id(&self) -> Option<u64> {
+        Some(self.shared.tid.load(Ordering::Relaxed)).filter(|&t| t != 0)
+    }
+
+    /// Write what is queued, finish the file and return what was written.
+    pub fn stop(mut self) -> Result<LogStats, LogError> {
+        self.stop_and_join()
+    }
+
+    fn stop_and_join(&mut self) -> Result<LogStats, LogError> {
+        let Some(handle) = self.handle.take() else {
+            return Err(LogError::Thread {
+                path: self.path.clone(),
+                what: "already stopped".into(),
+            });
+        };
+        self.shared.stop.store(true, Ordering::Release);
+        if let Some(tx) = self.stop_tx.take() {
+            let _ = tx.try_send(Msg::Stop); // a full queue: the thread sees the flag
+        }
+        handle.thread().unpark();
+        let mut stats = handle.join().map_err(|_| LogError::Thread {
+            path: self.path.clone(),
+            what: "panicked".into(),
+        })??;
+        stats.dropped = self.dropped();
+        Ok(stats)
+    }
+}
+
+impl Drop for LogThread {
+    /// A thread not stopped explicitly still finishes its file.
+    fn drop(&mut self) {
+        if self.handle.is_some() {
+            let _ = self.stop_and_join();
+        }
+    }
+}
+
+fn run(
+    mut log: McapLog,
+    flush_interval: Duration,
+    mut source: Source,
+    shared: &Shared,
+) -> Result<LogStats, LogError> {
+    let mut batch = Vec::with_capacity(BATCH);
+    let mut next_flush = Instant::now() + flush_interval;
+    loop {
+        let stopping = take(&mut source, next_flush, &mut batch, shared);
+        for r in batch.drain(..) {
+            log.write(r.channel, r.log_ns, r.publish_ns, &r.data)?;
+        }
+        if stopping {
+            break;
+        }
+        let now = Instant::now();
+        if now >= next_flush {
+            log.flush()?;
+            next_flush = now + flush_interval;
+        }
+    }
+    // what is left, then the summary
+    match &mut source {
+        Source::Queue { rx } => {
+            while let Ok(msg) = rx.try_recv() {
+                if let Msg::Record(r) = msg {
+                    log.write(r.channel, r.log_ns, r.publish_ns, &r.data)?;
+                }
+            }
+        }
+        Source::Drain { drain, .. } => {
+            // until the source is empty (bounded, should a producer still be pushing)
+            for _ in 0..FINAL_DRAINS {
+                drain(&mut batch);
+                if batch.is_empty() {
+                    break;
+                }
+                for r in batch.drain(..) {
+                    log.write(r.channel, r.log_ns, r.publish_ns, &r.data)?;
+                }
+            }
+        }
+    }
+    log.finish()
+}
+
+/// Wait for records until `deadline` and append them to `out`; true when asked to stop.
+fn take(source: &mut Source, deadline: Instant, out: &mut Vec<Record>, shared: &Shared) -> bool {
+    match source {
+        Source::Queue { rx } => {
+            let timeout = deadline.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(timeout) {
+                Ok(Msg::Record(r)) => out.push(r),
+                Ok(Msg::Stop) | Err(RecvTimeoutError::Disconnected) => return true,
+                Err(RecvTimeoutError::Timeout) => return shared.stop.load(Ordering::Acquire),
+            }
+            while out.len() < BATCH {
+                match rx.try_recv() {
+                    Ok(Msg::Record(r)) => out.push(r),
+                    Ok(Msg::Stop) | Err(TryRecvError::Disconnected) => return true,
+                    Err(TryRecvError::Empty) => break,
+                }
+            }
+        }
+        Source::Drain {
+            drain,
+            poll_interval,
+        } => {
+            let wait = deadline
+                .saturating_duration_since(Instant::now())
+                .min(*poll_interval);
+            std::thread::park_timeout(wait);
+            if shared.stop.load(Ordering::Acquire) {
+                return true; // the final drain follows in run()
+            }
+            drain(out);
+        }
+    }
+    shared.stop.load(Ordering::Acquire)
+}
+
+/// The calling thread's Linux tid, read from procfs (0 if unavailable).
+fn os_thread_id() -> u64 {
+    std::fs::read_link("/proc/thread-self")
+        .ok()
+        .and_then(|p| p.file_name()?.to_str()?.parse().ok())
+        .unwrap_or(0)
+}

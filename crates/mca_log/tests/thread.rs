@@ -1,0 +1,143 @@
+//! LogThread: queue-fed and drain-fed threads write every record they take, flush on their
+//! interval, count what does not fit, and finish the file at stop.
+
+mod common;
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::{scratch, spec};
+use mca_log::{LogThread, McapLog, Record};
+
+fn count_messages(path: &std::path::Path) -> usize {
+    let bytes = std::fs::read(path).unwrap();
+    let mut n = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        m.unwrap();
+        n += 1;
+    }
+    n
+}
+
+#[test]
+fn a_queue_fed_thread_writes_and_flushes_on_its_interval() {
+    let dir = scratch("queue");
+    let path = dir.join("q.mcap");
+    let log = McapLog::create(&path, &spec()).unwrap();
+    let tick = log.channel("/tick").unwrap();
+    let (thread, sender) = LogThread::spawn(log, Duration::from_millis(10), 1 << 16).unwrap();
+    let start = Instant::now();
+    for i in 0..200u64 {
+        assert!(sender.push(Record {
+            channel: tick,
+            log_ns: i,
+            publish_ns: i,
+            data: vec![1; 50],
+        }));
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // gross bound: a loaded machine may delay the thread, but not by most of the run
+    let elapsed_ms = start.elapsed().as_millis() as u64;
+    let tid = thread.native_id().expect("the thread reports its tid");
+    assert!(tid > 0);
+    let stats = thread.stop().unwrap();
+    assert_eq!(stats.messages, vec![200, 0]);
+    assert_eq!(stats.dropped, 0);
+    assert!(
+        stats.flushes >= elapsed_ms / 10 / 4,
+        "{stats:?} in {elapsed_ms} ms"
+    );
+    assert_eq!(count_messages(&path), 200);
+    // after stop, a push is refused and counted
+    assert!(!sender.push(Record {
+        channel: tick,
+        log_ns: 0,
+        publish_ns: 0,
+        data: vec![],
+    }));
+    assert_eq!(sender.dropped(), 1);
+}
+
+#[test]
+fn a_full_queue_counts_what_it_could_not_take() {
+    let dir = scratch("full");
+    let path = dir.join("full.mcap");
+    let log = McapLog::create(&path, &spec()).unwrap();
+    let tick = log.channel("/tick").unwrap();
+    let (thread, sender) = LogThread::spawn(log, Duration::from_millis(50), 2).unwrap();
+    let pushed = 50_000u64;
+    let taken = (0..pushed)
+        .filter(|&i| {
+            sender.push(Record {
+                channel: tick,
+                log_ns: i,
+                publish_ns: i,
+                data: vec![3; 200],
+            })
+        })
+        .count() as u64;
+    let stats = thread.stop().unwrap();
+    assert!(
+        stats.dropped > 0,
+        "a 2-record queue took a burst of {pushed}"
+    );
+    assert_eq!(stats.dropped + taken, pushed);
+    assert_eq!(stats.messages[0], taken);
+    assert_eq!(count_messages(&path) as u64, taken);
+}
+
+#[test]
+fn a_drain_fed_thread_takes_everything_up_to_stop() {
+    let dir = scratch("drain");
+    let path = dir.join("d.mcap");
+    let log = McapLog::create(&path, &spec()).unwrap();
+    let events = log.channel("/events").unwrap();
+    let queue: Arc<Mutex<Vec<Record>>> = Arc::default();
+    let source = queue.clone();
+    let thread = LogThread::spawn_drain(
+        log,
+        Duration::from_millis(20),
+        Duration::from_millis(5),
+        move |out: &mut Vec<Record>| out.append(&mut source.lock().unwrap()),
+    )
+    .unwrap();
+    for i in 0..1000u64 {
+        queue.lock().unwrap().push(Record {
+            channel: events,
+            log_ns: i,
+            publish_ns: i,
+            data: b"{}".to_vec(),
+        });
+        if i % 100 == 0 {
+            std::thread::sleep(Duration::from_millis(7));
+        }
+    }
+    let stats = thread.stop().unwrap();
+    assert_eq!(stats.messages, vec![0, 1000]);
+    assert!(stats.flushes >= 1, "{stats:?}");
+    assert_eq!(count_messages(&path), 1000);
+}
+
+#[test]
+fn a_dropped_thread_still_finishes_its_file() {
+    let dir = scratch("dropped");
+    let path = dir.join("dropped.mcap");
+    let log = McapLog::create(&path, &spec()).unwrap();
+    let tick = log.channel("/tick").unwrap();
+    let (thread, sender) = LogThread::spawn(log, Duration::from_millis(50), 64).unwrap();
+    for i in 0..10 {
+        sender.push(Record {
+            channel: tick,
+            log_ns: i,
+            publish_ns: i,
+            data: vec![],
+        });
+    }
+    drop(thread);
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(
+        mcap::Summary::read(&bytes).unwrap().is_some(),
+        "summary written"
+    );
+    assert_eq!(count_messages(&path), 10);
+}
