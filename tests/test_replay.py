@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from mca_server import _core
 from mca_server.cli import main as cli_main
 from mca_server.drives import scenarios
+from mca_server.log.channels import open_mcap_log
 from mca_server.log.recorder import Recorder
 from mca_server.table.file_format import table_hash
 from mca_server.wire import protocol
@@ -32,6 +34,7 @@ def _write_log(
     *,
     flip_tick: int | None = None,
     late: dict[int, int] | None = None,
+    writer: Any = Recorder,
 ) -> dict[str, int]:
     """Cue a drive with the real core (one input per tick, engage at tick 5) and log it the
     way the server does; known latencies (rx 300 µs before the tick, publish 50 µs after),
@@ -39,7 +42,7 @@ def _write_log(
     cfg = base_config()
     drive = scenarios.drive("double_lane_change")
     cue = _core.Cueing(str(table), "mpc", 1000.0, True)
-    rec = Recorder(
+    rec = writer(
         path,
         metadata={"config": {"json": json.dumps(cfg.to_dict()), "tick_rate_hz": "1000.0",
                              "table_hash": table_hash(table), "table_path": str(table),
@@ -80,9 +83,16 @@ def _write_log(
     return {"inputs": seq - 1}
 
 
-def test_replay_numbers(tmp_path: Path, table: Path, capsys: pytest.CaptureFixture[str]) -> None:
+# the Python recorder and the Rust writer (``_core.McapLog``) write the same log
+WRITERS = [pytest.param(Recorder, id="python"), pytest.param(open_mcap_log, id="rust")]
+
+
+@pytest.mark.parametrize("writer", WRITERS)
+def test_replay_numbers(
+    tmp_path: Path, table: Path, capsys: pytest.CaptureFixture[str], writer: Any
+) -> None:
     log = tmp_path / "b.mcap"
-    _write_log(log, table, 3000, late={1000: 2500, 2000: 1500})
+    _write_log(log, table, 3000, late={1000: 2500, 2000: 1500}, writer=writer)
     assert cli_main(["replay", str(log), "--json", "--log-table", str(table)]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["ticks"] == 3000 and rep["commands"] == 3000

@@ -3,12 +3,17 @@
 //! Producers never block and never touch the file. Records arrive either through the
 //! bounded queue of [`LogThread::spawn`] ([`LogSender::push`] is a try-push: a record that
 //! does not fit is counted in `dropped`), or from a caller's drain function
-//! ([`LogThread::spawn_drain`]) that the thread calls every `poll_interval`, for a producer
-//! that keeps its own bounded queue (the data plane's `LogQueue`) and counts its own drops.
-//! [`LogThread::stop`] writes what is queued, finishes the file and returns its stats.
+//! ([`LogThread::spawn_drain`]) for a producer that keeps its own bounded queue (the data
+//! plane's `LogQueue`) and counts its own drops.
+//!
+//! The thread sleeps between looks at its source (every flush interval for the queue, every
+//! `poll_interval` for a drain function) and takes everything waiting at once: a producer
+//! never wakes it, so a record costs the producer a queue push and no system call.
+//! [`LogThread::stop`] wakes it, writes what is queued, finishes the file and returns its
+//! stats.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TryRecvError, TrySendError};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc::{self, Sender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -28,28 +33,23 @@ pub struct Record {
 /// The flush interval of the Python recorder (and `service.flush_interval_s`'s default).
 pub const DEFAULT_FLUSH_INTERVAL: Duration = Duration::from_millis(50);
 
-/// Records taken from the queue between two looks at the clock.
-const BATCH: usize = 4096;
-
-/// Calls of a drain function at stop, at most.
-const FINAL_DRAINS: usize = 64;
-
-enum Msg {
-    Record(Record),
-    Stop,
-}
+/// Looks at the source after stop, at most.
+const FINAL_TAKES: usize = 64;
 
 struct Shared {
     stop: AtomicBool,
     dropped: AtomicU64,
     /// The writer thread's OS thread id (0 until it has started).
     tid: AtomicU64,
+    /// Records in the queue (the queue itself is unbounded: it holds only what waits).
+    queued: AtomicUsize,
+    capacity: usize,
 }
 
 /// The producers' end of [`LogThread::spawn`]'s queue (cheap to clone).
 #[derive(Clone)]
 pub struct LogSender {
-    tx: SyncSender<Msg>,
+    tx: Sender<Record>,
     shared: Arc<Shared>,
 }
 
@@ -57,13 +57,14 @@ impl LogSender {
     /// Queue a record without blocking; false (and counted) when the queue is full or the
     /// writer has stopped.
     pub fn push(&self, record: Record) -> bool {
-        match self.tx.try_send(Msg::Record(record)) {
-            Ok(()) => true,
-            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
-                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
-                false
-            }
+        let s = &self.shared;
+        if s.queued.fetch_add(1, Ordering::AcqRel) >= s.capacity {
+            s.queued.fetch_sub(1, Ordering::AcqRel);
+        } else if self.tx.send(record).is_ok() {
+            return true;
         }
+        s.dropped.fetch_add(1, Ordering::Relaxed);
+        false
     }
 
     /// Records not taken so far.
@@ -77,33 +78,28 @@ type DrainFn = Box<dyn FnMut(&mut Vec<Record>) + Send>;
 
 /// Where the thread's records come from.
 enum Source {
-    Queue {
-        rx: mpsc::Receiver<Msg>,
-    },
-    Drain {
-        drain: DrainFn,
-        poll_interval: Duration,
-    },
+    Queue { rx: mpsc::Receiver<Record> },
+    Drain { drain: DrainFn },
 }
 
 /// A log being written by its own thread.
 pub struct LogThread {
     handle: Option<JoinHandle<Result<LogStats, LogError>>>,
     shared: Arc<Shared>,
-    /// Kept to wake a queue-fed thread at stop.
-    stop_tx: Option<SyncSender<Msg>>,
     path: std::path::PathBuf,
 }
 
 impl LogThread {
-    /// Run `log` on a thread fed by a bounded queue of `capacity` records.
+    /// Run `log` on a thread fed by a queue of at most `capacity` records, taken and
+    /// written every `flush_interval`.
     pub fn spawn(
         log: McapLog,
         flush_interval: Duration,
         capacity: usize,
     ) -> Result<(LogThread, LogSender), LogError> {
-        let (tx, rx) = mpsc::sync_channel(capacity.max(1));
-        let thread = Self::start(log, flush_interval, Source::Queue { rx }, Some(tx.clone()))?;
+        let (tx, rx) = mpsc::channel();
+        let source = Source::Queue { rx };
+        let thread = Self::start(log, flush_interval, flush_interval, source, capacity)?;
         let sender = LogSender {
             tx,
             shared: thread.shared.clone(),
@@ -121,21 +117,23 @@ impl LogThread {
     ) -> Result<LogThread, LogError> {
         let source = Source::Drain {
             drain: Box::new(drain),
-            poll_interval,
         };
-        Self::start(log, flush_interval, source, None)
+        Self::start(log, flush_interval, poll_interval, source, 0)
     }
 
     fn start(
         log: McapLog,
         flush_interval: Duration,
+        poll_interval: Duration,
         source: Source,
-        stop_tx: Option<SyncSender<Msg>>,
+        capacity: usize,
     ) -> Result<LogThread, LogError> {
         let shared = Arc::new(Shared {
             stop: AtomicBool::new(false),
             dropped: AtomicU64::new(0),
             tid: AtomicU64::new(0),
+            queued: AtomicUsize::new(0),
+            capacity,
         });
         let path = log.path().to_path_buf();
         let inner = shared.clone();
@@ -143,7 +141,7 @@ impl LogThread {
             .name("mca-log".into())
             .spawn(move || {
                 inner.tid.store(os_thread_id(), Ordering::Relaxed);
-                run(log, flush_interval, source, &inner)
+                run(log, flush_interval, poll_interval, source, &inner)
             })
             .map_err(|e| LogError::Thread {
                 path: path.clone(),
@@ -152,7 +150,6 @@ impl LogThread {
         Ok(LogThread {
             handle: Some(handle),
             shared,
-            stop_tx,
             path,
         })
     }
@@ -180,9 +177,6 @@ impl LogThread {
             });
         };
         self.shared.stop.store(true, Ordering::Release);
-        if let Some(tx) = self.stop_tx.take() {
-            let _ = tx.try_send(Msg::Stop); // a full queue: the thread sees the flag
-        }
         handle.thread().unpark();
         let mut stats = handle.join().map_err(|_| LogError::Thread {
             path: self.path.clone(),
@@ -205,13 +199,19 @@ impl Drop for LogThread {
 fn run(
     mut log: McapLog,
     flush_interval: Duration,
+    poll_interval: Duration,
     mut source: Source,
     shared: &Shared,
 ) -> Result<LogStats, LogError> {
-    let mut batch = Vec::with_capacity(BATCH);
+    let mut batch = Vec::new();
     let mut next_flush = Instant::now() + flush_interval;
     loop {
-        let stopping = take(&mut source, next_flush, &mut batch, shared);
+        let wait = next_flush
+            .saturating_duration_since(Instant::now())
+            .min(poll_interval);
+        std::thread::park_timeout(wait);
+        let stopping = shared.stop.load(Ordering::Acquire);
+        take(&mut source, &mut batch, shared);
         for r in batch.drain(..) {
             log.write(r.channel, r.log_ns, r.publish_ns, &r.data)?;
         }
@@ -224,64 +224,31 @@ fn run(
             next_flush = now + flush_interval;
         }
     }
-    // what is left, then the summary
-    match &mut source {
-        Source::Queue { rx } => {
-            while let Ok(msg) = rx.try_recv() {
-                if let Msg::Record(r) = msg {
-                    log.write(r.channel, r.log_ns, r.publish_ns, &r.data)?;
-                }
-            }
+    // what a producer still pushed (bounded, should one keep pushing), then the summary
+    for _ in 0..FINAL_TAKES {
+        take(&mut source, &mut batch, shared);
+        if batch.is_empty() {
+            break;
         }
-        Source::Drain { drain, .. } => {
-            // until the source is empty (bounded, should a producer still be pushing)
-            for _ in 0..FINAL_DRAINS {
-                drain(&mut batch);
-                if batch.is_empty() {
-                    break;
-                }
-                for r in batch.drain(..) {
-                    log.write(r.channel, r.log_ns, r.publish_ns, &r.data)?;
-                }
-            }
+        for r in batch.drain(..) {
+            log.write(r.channel, r.log_ns, r.publish_ns, &r.data)?;
         }
     }
     log.finish()
 }
 
-/// Wait for records until `deadline` and append them to `out`; true when asked to stop.
-fn take(source: &mut Source, deadline: Instant, out: &mut Vec<Record>, shared: &Shared) -> bool {
+/// Append every record waiting in `source` to `out`.
+fn take(source: &mut Source, out: &mut Vec<Record>, shared: &Shared) {
     match source {
         Source::Queue { rx } => {
-            let timeout = deadline.saturating_duration_since(Instant::now());
-            match rx.recv_timeout(timeout) {
-                Ok(Msg::Record(r)) => out.push(r),
-                Ok(Msg::Stop) | Err(RecvTimeoutError::Disconnected) => return true,
-                Err(RecvTimeoutError::Timeout) => return shared.stop.load(Ordering::Acquire),
-            }
-            while out.len() < BATCH {
-                match rx.try_recv() {
-                    Ok(Msg::Record(r)) => out.push(r),
-                    Ok(Msg::Stop) | Err(TryRecvError::Disconnected) => return true,
-                    Err(TryRecvError::Empty) => break,
-                }
-            }
+            let before = out.len();
+            out.extend(rx.try_iter());
+            shared
+                .queued
+                .fetch_sub(out.len() - before, Ordering::AcqRel);
         }
-        Source::Drain {
-            drain,
-            poll_interval,
-        } => {
-            let wait = deadline
-                .saturating_duration_since(Instant::now())
-                .min(*poll_interval);
-            std::thread::park_timeout(wait);
-            if shared.stop.load(Ordering::Acquire) {
-                return true; // the final drain follows in run()
-            }
-            drain(out);
-        }
+        Source::Drain { drain } => drain(out),
     }
-    shared.stop.load(Ordering::Acquire)
 }
 
 /// The calling thread's Linux tid, read from procfs (0 if unavailable).
