@@ -10,8 +10,13 @@
 //!
 //! A flush closes the current zstd chunk and hands the file to the OS, so a `kill -9` loses
 //! at most about one flush interval, and `mca log recover` turns the cut file into a valid
-//! one. Memory is flat but for one chunk index per chunk that the mcap writer keeps for the
-//! summary (about 0.3 KB per chunk: ~4 MB per 10 minutes at a 50 ms flush).
+//! one.
+//!
+//! Memory is flat but for one chunk index per chunk that the mcap writer keeps until
+//! `finish` for the summary (`mcap::Writer` has no way to hand them out earlier): about
+//! 0.28 KB per chunk, i.e. ~3.3 MB per 10 minutes (~20 MB per hour) at a 50 ms flush
+//! (`tests/memory.rs` measures it). The Python recorder spills its chunk indexes to a
+//! temporary file instead and stays flat.
 
 mod error;
 mod spec;

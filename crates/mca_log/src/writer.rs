@@ -11,8 +11,8 @@
 //! anywhere holds whole chunks plus at most one partial record at its end, which `mca log
 //! recover` skips.
 //!
-//! Memory: the mcap writer keeps one chunk index per chunk until `finish` (see
-//! `docs/` and the crate docs for the figure); everything else is reused chunk to chunk.
+//! Memory: the mcap writer keeps one chunk index per chunk until `finish` (the crate docs
+//! give the figure); the chunk buffer, the compressor and the file buffer are reused.
 
 use std::collections::BTreeMap;
 use std::fs::File;
