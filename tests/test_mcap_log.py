@@ -1,15 +1,12 @@
 """The Rust log writer (``_core.McapLog``, crate ``mca_log``) writes the Python recorder's
 file: the same records read back from both, the project's readers accept it, ``mca log
-recover`` salvages it when cut or killed, and a full queue counts what it could not take."""
+recover`` salvages it when cut (killed: ``test_recorder``), and a full queue counts what it
+could not take."""
 
 from __future__ import annotations
 
 import io
-import os
 import random
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -27,7 +24,7 @@ from mca_server.log.decode import DecoderFactory
 from mca_server.log.recorder import Recorder
 from mca_server.log.recover import recover
 from mca_server.wire import protocol
-from test_recorder import LOSS_BOUNDS_MS, _fill
+from test_recorder import _fill
 
 META = {"config": {"hash": "abc", "json": "{}"}, "run": {"rig": "bench"}}
 ATTACHMENTS = [("config.json", "application/json", b"{}"), ("t.mcat", "x/y", b"\x00" * 999)]
@@ -159,44 +156,6 @@ def test_recover_salvages_a_rust_log_cut_anywhere_after_a_flush(tmp_path: Path) 
         with open(tmp_path / f"rec{cut}.mcap", "rb") as f:
             n = sum(1 for _ in make_reader(f, validate_crcs=True).iter_messages())
         assert n == report.total_messages
-
-
-_WRITER = """
-import sys, time
-from mca_server.wire import protocol
-from mca_server.log.channels import open_mcap_log
-rec = open_mcap_log(sys.argv[1], flush_interval_s=0.05)
-i = 0
-while True:
-    t = time.monotonic_ns()
-    rec.put("/platform/command", t, protocol.encode_platform_command(2, i + 1, i, t, 0, [0.0] * 19))
-    if i == 100:
-        print("ready", flush=True)
-    i += 1
-    time.sleep(0.001)
-"""
-
-
-@pytest.mark.parametrize("bound_ms", LOSS_BOUNDS_MS)
-def test_kill_9_of_a_rust_log_loses_about_one_flush_and_recovers(
-    tmp_path: Path, bound_ms: float
-) -> None:
-    path = tmp_path / "killed.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], stdout=subprocess.PIPE)
-    assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
-    time.sleep(0.7)
-    killed_at = time.time_ns()
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    with pytest.raises(Exception), open(path, "rb") as f:  # noqa: B017 - no footer
-        list(make_reader(f).iter_messages())
-    report = recover(path, tmp_path / "recovered.mcap")
-    assert not report.complete and report.messages["/platform/command"] > 50
-    with open(tmp_path / "recovered.mcap", "rb") as f:
-        times = [m.log_time for _, _, m in make_reader(f, validate_crcs=True).iter_messages()]
-    assert len(times) == report.messages["/platform/command"]
-    lost_ms = (killed_at - max(times)) / 1e6
-    assert 0 <= lost_ms < bound_ms, lost_ms
 
 
 def test_a_full_queue_counts_what_it_could_not_take(tmp_path: Path) -> None:

@@ -68,8 +68,8 @@ def test_every_channel_decodes(tmp_path: Path) -> None:
 _WRITER = """
 import sys, time
 from mca_server.wire import protocol
-from mca_server.log.recorder import Recorder
-rec = Recorder(sys.argv[1], flush_interval_s=0.05)
+from mca_server.log.{module} import {factory}
+rec = {factory}(sys.argv[1], flush_interval_s=0.05)
 i = 0
 while True:
     t = time.monotonic_ns()
@@ -89,10 +89,21 @@ LOSS_BOUNDS_MS = [
 ]
 
 
+#: the Python recorder and the Rust writer (``_core.McapLog``): module and factory
+WRITERS = [
+    pytest.param({"module": "recorder", "factory": "Recorder"}, id="python"),
+    pytest.param({"module": "channels", "factory": "open_mcap_log"}, id="rust"),
+]
+
+
+@pytest.mark.parametrize("writer", WRITERS)
 @pytest.mark.parametrize("bound_ms", LOSS_BOUNDS_MS)
-def test_kill_9_loses_at_most_about_100_ms_and_recovers(tmp_path: Path, bound_ms: float) -> None:
+def test_kill_9_loses_at_most_about_100_ms_and_recovers(
+    tmp_path: Path, bound_ms: float, writer: dict[str, str]
+) -> None:
     path = tmp_path / "killed.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(path)], stdout=subprocess.PIPE)
+    script = _WRITER.format(**writer)
+    proc = subprocess.Popen([sys.executable, "-c", script, str(path)], stdout=subprocess.PIPE)
     assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
     time.sleep(0.7)
     killed_at = time.time_ns()

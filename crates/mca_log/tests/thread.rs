@@ -6,8 +6,17 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::{scratch, spec};
-use mca_log::{LogThread, McapLog, Record};
+use common::open_log;
+use mca_log::{ChannelId, LogThread, Record};
+
+fn record(channel: ChannelId, t_ns: u64, data: Vec<u8>) -> Record {
+    Record {
+        channel,
+        log_ns: t_ns,
+        publish_ns: t_ns,
+        data,
+    }
+}
 
 fn count_messages(path: &std::path::Path) -> usize {
     let bytes = std::fs::read(path).unwrap();
@@ -21,19 +30,12 @@ fn count_messages(path: &std::path::Path) -> usize {
 
 #[test]
 fn a_queue_fed_thread_writes_and_flushes_on_its_interval() {
-    let dir = scratch("queue");
-    let path = dir.join("q.mcap");
-    let log = McapLog::create(&path, &spec()).unwrap();
+    let (path, log) = open_log("queue");
     let tick = log.channel("/tick").unwrap();
     let (thread, sender) = LogThread::spawn(log, Duration::from_millis(10), 1 << 16).unwrap();
     let start = Instant::now();
     for i in 0..200u64 {
-        assert!(sender.push(Record {
-            channel: tick,
-            log_ns: i,
-            publish_ns: i,
-            data: vec![1; 50],
-        }));
+        assert!(sender.push(record(tick, i, vec![1; 50])));
         std::thread::sleep(Duration::from_millis(1));
     }
     // gross bound: a loaded machine may delay the thread, but not by most of the run
@@ -49,32 +51,18 @@ fn a_queue_fed_thread_writes_and_flushes_on_its_interval() {
     );
     assert_eq!(count_messages(&path), 200);
     // after stop, a push is refused and counted
-    assert!(!sender.push(Record {
-        channel: tick,
-        log_ns: 0,
-        publish_ns: 0,
-        data: vec![],
-    }));
+    assert!(!sender.push(record(tick, 0, vec![])));
     assert_eq!(sender.dropped(), 1);
 }
 
 #[test]
 fn a_full_queue_counts_what_it_could_not_take() {
-    let dir = scratch("full");
-    let path = dir.join("full.mcap");
-    let log = McapLog::create(&path, &spec()).unwrap();
+    let (path, log) = open_log("full");
     let tick = log.channel("/tick").unwrap();
     let (thread, sender) = LogThread::spawn(log, Duration::from_millis(50), 2).unwrap();
     let pushed = 50_000u64;
     let taken = (0..pushed)
-        .filter(|&i| {
-            sender.push(Record {
-                channel: tick,
-                log_ns: i,
-                publish_ns: i,
-                data: vec![3; 200],
-            })
-        })
+        .filter(|&i| sender.push(record(tick, i, vec![3; 200])))
         .count() as u64;
     let stats = thread.stop().unwrap();
     assert!(
@@ -88,9 +76,7 @@ fn a_full_queue_counts_what_it_could_not_take() {
 
 #[test]
 fn a_drain_fed_thread_takes_everything_up_to_stop() {
-    let dir = scratch("drain");
-    let path = dir.join("d.mcap");
-    let log = McapLog::create(&path, &spec()).unwrap();
+    let (path, log) = open_log("drain");
     let events = log.channel("/events").unwrap();
     let queue: Arc<Mutex<Vec<Record>>> = Arc::default();
     let source = queue.clone();
@@ -102,12 +88,10 @@ fn a_drain_fed_thread_takes_everything_up_to_stop() {
     )
     .unwrap();
     for i in 0..1000u64 {
-        queue.lock().unwrap().push(Record {
-            channel: events,
-            log_ns: i,
-            publish_ns: i,
-            data: b"{}".to_vec(),
-        });
+        queue
+            .lock()
+            .unwrap()
+            .push(record(events, i, b"{}".to_vec()));
         if i % 100 == 0 {
             std::thread::sleep(Duration::from_millis(7));
         }
@@ -120,18 +104,11 @@ fn a_drain_fed_thread_takes_everything_up_to_stop() {
 
 #[test]
 fn a_dropped_thread_still_finishes_its_file() {
-    let dir = scratch("dropped");
-    let path = dir.join("dropped.mcap");
-    let log = McapLog::create(&path, &spec()).unwrap();
+    let (path, log) = open_log("dropped");
     let tick = log.channel("/tick").unwrap();
     let (thread, sender) = LogThread::spawn(log, Duration::from_millis(50), 64).unwrap();
     for i in 0..10 {
-        sender.push(Record {
-            channel: tick,
-            log_ns: i,
-            publish_ns: i,
-            data: vec![],
-        });
+        sender.push(record(tick, i, vec![]));
     }
     drop(thread);
     let bytes = std::fs::read(&path).unwrap();

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use mca_log::{ChannelSpec, LogSpec};
+use mca_log::{ChannelSpec, LogSpec, McapLog};
 
 pub const OFFSET_NS: i64 = 1_700_000_000_000_000_000;
 
@@ -40,4 +40,11 @@ pub fn spec() -> LogSpec {
             channel("/events", "mca.Event", "json"),
         ],
     )
+}
+
+/// A log of [`spec`] in a fresh scratch directory named after the test.
+pub fn open_log(name: &str) -> (PathBuf, McapLog) {
+    let path = scratch(name).join(format!("{name}.mcap"));
+    let log = McapLog::create(&path, &spec()).unwrap();
+    (path, log)
 }
