@@ -72,7 +72,9 @@ def test_the_rust_log_reads_back_as_the_python_one(tmp_path: Path) -> None:
         motions = [protocol.encode_received_motion(0, k, t0, t0, k, [k] * 3, [0] * 3)
                    for k in (1, 2)]  # fmt: skip
         rec.put_many("/vehicle/motion", [t0 + 1, t0 + 2], motions, [t0 + 5, t0 + 6])
-        time.sleep(0.03)  # a few flushes
+        time.sleep(0.03)  # a few flushes, then a last chunk
+        rec.put("/tick", t0 + 10**9, protocol.encode_tick_timing(
+            2, 15, 400, 401, t0, t0, t0, t0, t0, 1.0, 2.0, [0] * 4, [0] * 4, [0] * 2))  # fmt: skip
         stats = rec.close()
         assert stats.messages["/platform/command"] == 400 and stats.dropped == 0
         assert stats.flushes >= 2 and stats.longest_flush_s > 0
@@ -80,10 +82,10 @@ def test_the_rust_log_reads_back_as_the_python_one(tmp_path: Path) -> None:
     assert rs["header"] == py["header"] == ("ros2", LIBRARY)
     for key in ("schemas", "channels", "metadata", "attachments", "counts", "bounds"):
         assert rs[key] == py[key], key
-    assert len(rs["messages"]) == len(py["messages"]) == 3 * 400 + 3 + 2
+    assert len(rs["messages"]) == len(py["messages"]) == 3 * 400 + 3 + 2 + 1
     assert rs["messages"] == py["messages"]
     assert rs["metadata"]["mca"] == {"version": py["metadata"]["mca"]["version"]}
-    assert rs["chunks"] >= 2 and py["chunks"] >= 1
+    assert rs["chunks"] >= 2 and py["chunks"] >= 2
 
 
 def test_the_project_readers_accept_a_rust_log(tmp_path: Path) -> None:

@@ -14,7 +14,7 @@ pub enum LogError {
     /// Writing a record (or the summary) failed; the file is incomplete.
     Write {
         path: PathBuf,
-        source: mcap::McapError,
+        source: std::io::Error,
     },
     /// The channel list given at creation is unusable (empty or repeated topic).
     BadChannel { path: PathBuf, what: String },

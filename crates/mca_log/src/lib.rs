@@ -12,14 +12,18 @@
 //! at most about one flush interval, and `mca log recover` turns the cut file into a valid
 //! one.
 //!
-//! Memory is flat but for one chunk index per chunk that the mcap writer keeps until
-//! `finish` for the summary (`mcap::Writer` has no way to hand them out earlier): about
-//! 0.28 KB per chunk, i.e. ~3.3 MB per 10 minutes (~20 MB per hour) at a 50 ms flush
-//! (`tests/memory.rs` measures it). The Python recorder spills its chunk indexes to a
-//! temporary file instead and stays flat.
+//! Memory is flat: the records are the `mcap` crate's, but the chunks and the summary are
+//! framed here rather than by `mcap::Writer`, which keeps every chunk index in memory until
+//! `finish` (about 0.28 KB per chunk, ~3.3 MB per 10 minutes at a 50 ms flush); the chunk
+//! indexes go to an unlinked spill file instead, as the Python recorder's do
+//! (`tests/memory.rs` checks it).
 
+mod chunk;
 mod error;
+mod records;
+mod sink;
 mod spec;
+mod summary;
 mod thread;
 mod writer;
 

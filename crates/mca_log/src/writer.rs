@@ -1,30 +1,35 @@
 //! [`McapLog`]: the MCAP file of a server run, written as the Python recorder writes it.
 //!
-//! Layout: header (profile `ros2`, the caller's library string), the schemas and channels
-//! (in a first chunk of their own), the `mca` metadata record and the caller's metadata and
-//! attachments, each flushed to the OS at creation so that they survive a crash; then the
-//! messages in zstd chunks, each closed by [`McapLog::flush`] or when it reaches the chunk
-//! size; [`McapLog::finish`] writes the summary (schemas, channels, statistics, chunk,
-//! metadata and attachment indexes) and the footer.
+//! Layout: magic, header (profile `ros2`, the caller's library string), the schemas and
+//! channels, the `mca` metadata record, the caller's metadata and attachments (all flushed
+//! to the OS at creation, so that they survive a crash); then the messages in zstd chunks,
+//! each followed by its message indexes and closed by [`McapLog::flush`] or when it reaches
+//! the chunk size; [`McapLog::finish`] writes the data end record, the summary (schemas,
+//! channels, statistics, chunk, attachment and metadata indexes, summary offsets), the
+//! footer and the closing magic.
 //!
-//! Chunks are built in memory and written whole (mcap's buffered chunk mode), so a file cut
-//! anywhere holds whole chunks plus at most one partial record at its end, which `mca log
-//! recover` skips.
+//! A chunk is built in memory and written whole, so a file cut anywhere holds whole chunks
+//! plus at most one partial record at its end, which `mca log recover` skips.
 //!
-//! Memory: the mcap writer keeps one chunk index per chunk until `finish` (the crate docs
-//! give the figure); the chunk buffer, the compressor and the file buffer are reused.
+//! The records are the `mcap` crate's types; the writer frames chunks and the summary
+//! itself (rather than through `mcap::Writer`) so that the chunk indexes, one per chunk,
+//! can go to a spill file instead of memory: the memory of a log does not grow with its
+//! length.
 
-use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
-use mcap::records::MessageHeader;
-use mcap::{Attachment, WriteOptions, Writer};
+use mcap::records::{op, AttachmentHeader, AttachmentIndex, Header, MessageHeader, Metadata};
+use mcap::records::{Channel as ChannelRecord, MetadataIndex, SchemaHeader};
 
+use crate::chunk::ChunkBuilder;
 use crate::error::LogError;
-use crate::spec::{LogSpec, PROFILE};
+use crate::records;
+use crate::sink::Sink;
+use crate::spec::{ChannelSpec, LogSpec, PROFILE};
+use crate::summary::{channel_id, Summary};
 
 /// A channel of an open log: its index in the [`LogSpec::channels`] list.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -51,10 +56,16 @@ struct Channel {
 }
 
 /// An MCAP log being written (single-threaded; [`crate::LogThread`] runs one on a thread).
+/// Dropped without [`McapLog::finish`], the file is left as a crash leaves it: whole chunks
+/// up to the last flush, no summary (`mca log recover` makes it whole).
 pub struct McapLog {
     path: PathBuf,
-    writer: Writer<BufWriter<File>>,
+    sink: Sink,
+    chunk: ChunkBuilder,
+    chunk_size_bytes: usize,
     channels: Vec<Channel>,
+    specs: Vec<ChannelSpec>,
+    summary: Summary,
     offset_ns: i64,
     stats: LogStats,
 }
@@ -64,55 +75,24 @@ impl McapLog {
     pub fn create(path: impl AsRef<Path>, spec: &LogSpec) -> Result<McapLog, LogError> {
         let path = path.as_ref().to_path_buf();
         check_channels(&path, spec)?;
-        let file = open(&path)?;
-        let options = WriteOptions::new()
-            .profile(PROFILE)
-            .library(spec.library.clone())
-            .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(spec.chunk_size_bytes))
-            // Build each chunk in memory and write it whole (no seeking back in the file).
-            .disable_seeking(true)
-            // Compress on this thread: the writer must not add threads of its own.
-            .compression_threads(0);
+        let mut sink = Sink::new(open(&path)?);
         let write_err = |source| LogError::Write {
             path: path.clone(),
             source,
         };
-        let mut writer = options
-            .create(BufWriter::with_capacity(256 * 1024, file))
+        let mut summary = Summary::new().map_err(write_err)?;
+        write_preamble(&mut sink, &mut summary, spec).map_err(write_err)?;
+        let channels: Vec<Channel> = (0..spec.channels.len())
+            .map(|k| {
+                channel_id(k).map(|mcap_id| Channel {
+                    mcap_id,
+                    next_sequence: 0,
+                })
+            })
+            .collect::<io::Result<_>>()
             .map_err(write_err)?;
-        let mut channels = Vec::with_capacity(spec.channels.len());
-        for c in &spec.channels {
-            let schema_id = writer
-                .add_schema(&c.schema_name, &c.schema_encoding, &c.schema_data)
-                .map_err(write_err)?;
-            let mcap_id = writer
-                .add_channel(schema_id, &c.topic, &c.message_encoding, &BTreeMap::new())
-                .map_err(write_err)?;
-            channels.push(Channel {
-                mcap_id,
-                next_sequence: 0,
-            });
-        }
-        for (name, record) in spec.metadata_records() {
-            let metadata = mcap::records::Metadata {
-                name,
-                metadata: record,
-            };
-            writer.write_metadata(&metadata).map_err(write_err)?;
-        }
-        let now_ns = unix_now_ns();
-        for a in &spec.attachments {
-            let attachment = Attachment {
-                log_time: now_ns,
-                create_time: now_ns,
-                name: a.name.clone(),
-                media_type: a.media_type.clone(),
-                data: std::borrow::Cow::Borrowed(&a.data),
-            };
-            writer.attach(&attachment).map_err(write_err)?;
-        }
-        writer.flush().map_err(write_err)?;
+        let chunk =
+            ChunkBuilder::new(channels.iter().map(|c| c.mcap_id).collect()).map_err(write_err)?;
         let stats = LogStats {
             topics: spec.channels.iter().map(|c| c.topic.clone()).collect(),
             messages: vec![0; spec.channels.len()],
@@ -120,8 +100,12 @@ impl McapLog {
         };
         Ok(McapLog {
             path,
-            writer,
+            sink,
+            chunk,
+            chunk_size_bytes: usize::try_from(spec.chunk_size_bytes).unwrap_or(usize::MAX),
             channels,
+            specs: spec.channels.clone(),
+            summary,
             offset_ns: spec.monotonic_to_unix_offset_ns,
             stats,
         })
@@ -163,24 +147,36 @@ impl McapLog {
         };
         c.next_sequence = c.next_sequence.wrapping_add(1);
         self.stats.messages[channel.0] += 1;
-        let path = &self.path;
-        self.writer
-            .write_to_known_channel(&header, data)
-            .map_err(|source| LogError::Write {
-                path: path.clone(),
-                source,
-            })
+        self.chunk.add(channel.0, &header, data);
+        if self.chunk.len() > self.chunk_size_bytes {
+            self.close_chunk().map_err(|e| self.write_err(e))?;
+        }
+        Ok(())
+    }
+
+    fn close_chunk(&mut self) -> io::Result<()> {
+        if self.chunk.is_empty() {
+            return Ok(());
+        }
+        let (bytes, index) = self.chunk.close(self.sink.pos())?;
+        self.sink.write_all(bytes)?;
+        self.summary.add_chunk(&index)
+    }
+
+    fn write_err(&self, source: io::Error) -> LogError {
+        LogError::Write {
+            path: self.path.clone(),
+            source,
+        }
     }
 
     /// Close the current chunk (if any message is in it) and flush the file to the OS: a
     /// process killed after this loses nothing written before it.
     pub fn flush(&mut self) -> Result<(), LogError> {
         let start = Instant::now();
-        let path = &self.path;
-        self.writer.flush().map_err(|source| LogError::Write {
-            path: path.clone(),
-            source,
-        })?;
+        self.close_chunk()
+            .and_then(|()| self.sink.flush_to_os())
+            .map_err(|e| self.write_err(e))?;
         let took_ns = u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX);
         self.stats.flushes += 1;
         self.stats.longest_flush_ns = self.stats.longest_flush_ns.max(took_ns);
@@ -199,21 +195,87 @@ impl McapLog {
 
     /// Write the last chunk, the summary and the footer, and close the file.
     pub fn finish(mut self) -> Result<LogStats, LogError> {
-        let path = self.path.clone();
-        self.writer.finish().map_err(|source| LogError::Write {
-            path: path.clone(),
-            source,
-        })?;
-        // The summary went through the BufWriter: flush it and surface the error here
-        // rather than in a drop.
-        let stats = std::mem::take(&mut self.stats);
-        let mut buffered = self.writer.into_inner();
-        buffered.flush().map_err(|source| LogError::Write {
+        self.close_chunk().map_err(|e| self.write_err(e))?;
+        let McapLog {
             path,
-            source: source.into(),
-        })?;
+            mut sink,
+            specs,
+            summary,
+            stats,
+            ..
+        } = self;
+        summary
+            .write(&mut sink, &specs, &stats.messages)
+            .and_then(|()| sink.flush_to_os())
+            .map_err(|source| LogError::Write { path, source })?;
         Ok(stats)
     }
+}
+
+/// Magic, header, schemas, channels, metadata and attachments, flushed to the OS.
+fn write_preamble(sink: &mut Sink, summary: &mut Summary, spec: &LogSpec) -> io::Result<()> {
+    let mut buf = Vec::from(mcap::MAGIC);
+    let header = Header {
+        profile: PROFILE.into(),
+        library: spec.library.clone(),
+    };
+    records::put(&mut buf, op::HEADER, &header)?;
+    for (k, c) in spec.channels.iter().enumerate() {
+        let id = channel_id(k)?;
+        let schema = SchemaHeader {
+            id,
+            name: c.schema_name.clone(),
+            encoding: c.schema_encoding.clone(),
+        };
+        records::put_schema(&mut buf, &schema, &c.schema_data)?;
+        let channel = ChannelRecord {
+            id,
+            schema_id: id,
+            topic: c.topic.clone(),
+            message_encoding: c.message_encoding.clone(),
+            metadata: Default::default(),
+        };
+        records::put(&mut buf, op::CHANNEL, &channel)?;
+    }
+    sink.write_all(&buf)?;
+    for (name, record) in spec.metadata_records() {
+        buf.clear();
+        let offset = sink.pos();
+        let metadata = Metadata {
+            name,
+            metadata: record,
+        };
+        records::put(&mut buf, op::METADATA, &metadata)?;
+        sink.write_all(&buf)?;
+        summary.metadata.push(MetadataIndex {
+            offset,
+            length: buf.len() as u64,
+            name: metadata.name,
+        });
+    }
+    let now_ns = unix_now_ns();
+    for a in &spec.attachments {
+        buf.clear();
+        let offset = sink.pos();
+        let header = AttachmentHeader {
+            log_time: now_ns,
+            create_time: now_ns,
+            name: a.name.clone(),
+            media_type: a.media_type.clone(),
+        };
+        records::put_attachment(&mut buf, &header, &a.data)?;
+        sink.write_all(&buf)?;
+        summary.attachments.push(AttachmentIndex {
+            offset,
+            length: buf.len() as u64,
+            log_time: now_ns,
+            create_time: now_ns,
+            data_size: a.data.len() as u64,
+            name: a.name.clone(),
+            media_type: a.media_type.clone(),
+        });
+    }
+    sink.flush_to_os()
 }
 
 fn check_channels(path: &Path, spec: &LogSpec) -> Result<(), LogError> {

@@ -1,5 +1,5 @@
-//! Memory over a 10-minute 1 kHz log (3 CDR messages per tick, a flush every 50 ms): the
-//! writer keeps one chunk index per chunk for the summary and nothing else grows. Run with
+//! Memory over a 10-minute 1 kHz log (3 CDR messages per tick, a flush every 50 ms): flat
+//! (the chunk indexes are spilled to a file). Run with
 //! `cargo test -p mca_log --release --test memory -- --ignored --nocapture`; it prints the
 //! figures and holds the growth to a gross bound.
 
@@ -19,7 +19,7 @@ fn rss_kib() -> u64 {
 
 #[test]
 #[ignore = "timing"]
-fn ten_minutes_at_1_khz_keep_memory_flat_but_for_the_chunk_indexes() {
+fn ten_minutes_at_1_khz_keep_memory_flat() {
     let dir = scratch("memory");
     let mut s = spec();
     let cdr = |topic: &str| ChannelSpec {
@@ -66,5 +66,7 @@ fn ten_minutes_at_1_khz_keep_memory_flat_but_for_the_chunk_indexes() {
         growth_kib as f64 * 1024.0 / (stats.flushes as f64 * 0.9)
     );
     assert_eq!(stats.flushes, 12_000);
-    assert!(growth_kib < 32 * 1024, "RSS grew {growth_kib} KiB");
+    // gross: the allocator may keep a few pages more; 12 000 chunk indexes in memory would
+    // be ~3 MiB
+    assert!(growth_kib < 1024, "RSS grew {growth_kib} KiB");
 }

@@ -65,12 +65,30 @@ fn a_finished_log_reads_back_with_every_record() {
         (505, 2, 2)
     );
     assert_eq!((st.metadata_count, st.attachment_count), (2, 1));
-    // the schemas' chunk, one per flush (5), the last one at finish
-    assert_eq!(summary.chunk_indexes.len(), 7);
+    // one per flush (5), the last one at finish
+    assert_eq!(summary.chunk_indexes.len(), 6);
     assert!(summary
         .chunk_indexes
         .iter()
         .all(|c| c.compression == "zstd"));
+
+    // the footer's summary CRC and the data end's data section CRC hold
+    let footer_at = bytes.len() - 8 - 29;
+    let le = |at: usize, n: usize| {
+        let mut v = [0u8; 8];
+        v[..n].copy_from_slice(&bytes[at..at + n]);
+        u64::from_le_bytes(v)
+    };
+    let summary_start = le(footer_at + 9, 8) as usize;
+    let summary_crc = le(footer_at + 25, 4) as u32;
+    assert_eq!(
+        summary_crc,
+        crc32fast::hash(&bytes[summary_start..footer_at + 25])
+    );
+    let data_end_at = summary_start - 13;
+    assert_eq!(bytes[data_end_at], 0x0f);
+    let data_crc = le(data_end_at + 9, 4) as u32;
+    assert_eq!(data_crc, crc32fast::hash(&bytes[..data_end_at]));
 
     let mut header = None;
     let mut metadata = Vec::new();
