@@ -4,9 +4,9 @@
 //! - [`McapLog`]: the writer ([`McapLog::create`] with a [`LogSpec`], [`McapLog::write`],
 //!   [`McapLog::flush`], [`McapLog::finish`]).
 //! - [`LogThread`]: a `McapLog` on its own thread, fed through a bounded queue
-//!   ([`LogThread::spawn`] → [`LogSender::push`], never blocking) or by a drain function
-//!   ([`LogThread::spawn_drain`]), flushed every `flush_interval`, finished at
-//!   [`LogThread::stop`].
+//!   ([`LogThread::spawn`] → [`LogSender::push`], never blocking) and optionally by a drain
+//!   function too ([`LogThread::spawn_with_drain`]), flushed every `flush_interval`,
+//!   finished at [`LogThread::stop`].
 //!
 //! A flush closes the current zstd chunk and hands the file to the OS, so a `kill -9` loses
 //! at most about one flush interval, and `mca log recover` turns the cut file into a valid

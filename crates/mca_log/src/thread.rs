@@ -1,13 +1,13 @@
 //! [`LogThread`]: a [`McapLog`] on a thread of its own, flushed every `flush_interval`.
 //!
-//! Producers never block and never touch the file. Records arrive either through the
-//! bounded queue of [`LogThread::spawn`] ([`LogSender::push`] is a try-push: a record that
-//! does not fit is counted in `dropped`), or from a caller's drain function
-//! ([`LogThread::spawn_drain`]) for a producer that keeps its own bounded queue (the data
-//! plane's `LogQueue`) and counts its own drops.
+//! Producers never block and never touch the file. Records arrive through the thread's
+//! bounded queue ([`LogSender::push`] is a try-push: a record that does not fit is counted
+//! in `dropped`), and, with [`LogThread::spawn_with_drain`], also from a caller's drain
+//! function, for a producer that keeps its own bounded queue (the data plane's `LogQueue`)
+//! and counts its own drops.
 //!
-//! The thread sleeps between looks at its source (every flush interval for the queue, every
-//! `poll_interval` for a drain function) and takes everything waiting at once: a producer
+//! The thread sleeps between looks at its sources (every flush interval, or every
+//! `poll_interval` with a drain function) and takes everything waiting at once: a producer
 //! never wakes it, so a record costs the producer a queue push and no system call.
 //! [`LogThread::stop`] wakes it, writes what is queued, finishes the file and returns its
 //! stats.
@@ -76,10 +76,10 @@ impl LogSender {
 /// A producer's drain function: appends the records waiting.
 type DrainFn = Box<dyn FnMut(&mut Vec<Record>) + Send>;
 
-/// Where the thread's records come from.
-enum Source {
-    Queue { rx: mpsc::Receiver<Record> },
-    Drain { drain: DrainFn },
+/// Where the thread's records come from: its queue, and a producer's drain function.
+struct Source {
+    rx: mpsc::Receiver<Record>,
+    drain: Option<DrainFn>,
 }
 
 /// A log being written by its own thread.
@@ -97,37 +97,33 @@ impl LogThread {
         flush_interval: Duration,
         capacity: usize,
     ) -> Result<(LogThread, LogSender), LogError> {
-        let (tx, rx) = mpsc::channel();
-        let source = Source::Queue { rx };
-        let thread = Self::start(log, flush_interval, flush_interval, source, capacity)?;
-        let sender = LogSender {
-            tx,
-            shared: thread.shared.clone(),
-        };
-        Ok((thread, sender))
+        Self::start(log, flush_interval, flush_interval, capacity, None)
     }
 
-    /// Run `log` on a thread that calls `drain` every `poll_interval` (and at stop until it
-    /// gives nothing); `drain` appends the records waiting to the vector it is given.
-    pub fn spawn_drain(
+    /// As [`LogThread::spawn`], and the thread also calls `drain` every `poll_interval` (and
+    /// at stop until it gives nothing); `drain` appends the records waiting to the vector it
+    /// is given. For a producer with a bounded queue of its own (that counts its own drops),
+    /// beside producers that use the returned [`LogSender`].
+    pub fn spawn_with_drain(
         log: McapLog,
         flush_interval: Duration,
+        capacity: usize,
         poll_interval: Duration,
         drain: impl FnMut(&mut Vec<Record>) + Send + 'static,
-    ) -> Result<LogThread, LogError> {
-        let source = Source::Drain {
-            drain: Box::new(drain),
-        };
-        Self::start(log, flush_interval, poll_interval, source, 0)
+    ) -> Result<(LogThread, LogSender), LogError> {
+        let drain: DrainFn = Box::new(drain);
+        Self::start(log, flush_interval, poll_interval, capacity, Some(drain))
     }
 
     fn start(
         log: McapLog,
         flush_interval: Duration,
         poll_interval: Duration,
-        source: Source,
         capacity: usize,
-    ) -> Result<LogThread, LogError> {
+        drain: Option<DrainFn>,
+    ) -> Result<(LogThread, LogSender), LogError> {
+        let (tx, rx) = mpsc::channel();
+        let source = Source { rx, drain };
         let shared = Arc::new(Shared {
             stop: AtomicBool::new(false),
             dropped: AtomicU64::new(0),
@@ -147,14 +143,19 @@ impl LogThread {
                 path: path.clone(),
                 what: e.to_string(),
             })?;
-        Ok(LogThread {
+        let sender = LogSender {
+            tx,
+            shared: shared.clone(),
+        };
+        let thread = LogThread {
             handle: Some(handle),
             shared,
             path,
-        })
+        };
+        Ok((thread, sender))
     }
 
-    /// Records not taken so far (queue mode; a drain source counts its own).
+    /// Records its queue did not take so far (a drain function's producer counts its own).
     pub fn dropped(&self) -> u64 {
         self.shared.dropped.load(Ordering::Relaxed)
     }
@@ -239,15 +240,13 @@ fn run(
 
 /// Append every record waiting in `source` to `out`.
 fn take(source: &mut Source, out: &mut Vec<Record>, shared: &Shared) {
-    match source {
-        Source::Queue { rx } => {
-            let before = out.len();
-            out.extend(rx.try_iter());
-            shared
-                .queued
-                .fetch_sub(out.len() - before, Ordering::AcqRel);
-        }
-        Source::Drain { drain } => drain(out),
+    let before = out.len();
+    out.extend(source.rx.try_iter());
+    shared
+        .queued
+        .fetch_sub(out.len() - before, Ordering::AcqRel);
+    if let Some(drain) = &mut source.drain {
+        drain(out);
     }
 }
 

@@ -75,14 +75,16 @@ fn a_full_queue_counts_what_it_could_not_take() {
 }
 
 #[test]
-fn a_drain_fed_thread_takes_everything_up_to_stop() {
+fn a_drain_fed_thread_takes_everything_up_to_stop_beside_its_queue() {
     let (path, log) = open_log("drain");
     let events = log.channel("/events").unwrap();
+    let tick = log.channel("/tick").unwrap();
     let queue: Arc<Mutex<Vec<Record>>> = Arc::default();
     let source = queue.clone();
-    let thread = LogThread::spawn_drain(
+    let (thread, sender) = LogThread::spawn_with_drain(
         log,
         Duration::from_millis(20),
+        64,
         Duration::from_millis(5),
         move |out: &mut Vec<Record>| out.append(&mut source.lock().unwrap()),
     )
@@ -93,13 +95,14 @@ fn a_drain_fed_thread_takes_everything_up_to_stop() {
             .unwrap()
             .push(record(events, i, b"{}".to_vec()));
         if i % 100 == 0 {
+            assert!(sender.push(record(tick, i, vec![])));
             std::thread::sleep(Duration::from_millis(7));
         }
     }
     let stats = thread.stop().unwrap();
-    assert_eq!(stats.messages, vec![0, 1000]);
+    assert_eq!(stats.messages, vec![10, 1000]);
     assert!(stats.flushes >= 1, "{stats:?}");
-    assert_eq!(count_messages(&path), 1000);
+    assert_eq!(count_messages(&path), 1010);
 }
 
 #[test]

@@ -23,9 +23,9 @@ use crate::errors::input;
 import_exception!(mca_server.errors, LogError);
 
 /// `(topic, schema name, schema encoding, schema bytes, message encoding)`.
-type ChannelTuple<'py> = (String, String, String, Bound<'py, PyBytes>, String);
+pub type ChannelTuple<'py> = (String, String, String, Bound<'py, PyBytes>, String);
 /// `(name, media type, data)`.
-type AttachmentTuple<'py> = (String, String, Bound<'py, PyBytes>);
+pub type AttachmentTuple<'py> = (String, String, Bound<'py, PyBytes>);
 
 fn log_err(err: mca_log::LogError) -> PyErr {
     LogError::new_err(err.to_string())
@@ -60,6 +60,36 @@ pub struct PyMcapLog {
 }
 
 impl PyMcapLog {
+    /// The Python object of a log thread started in Rust (e.g. one that also drains the
+    /// data plane's queue, `LogThread::spawn_with_drain`): its `put*` feed `sender`.
+    pub fn from_thread(
+        path: PathBuf,
+        spec: &LogSpec,
+        thread: LogThread,
+        sender: LogSender,
+    ) -> Self {
+        let topics = spec
+            .channels
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (c.topic.clone(), ChannelId(k)))
+            .collect();
+        // the thread notes its id first thing; wait for it a little
+        let native_id = (0..100).find_map(|_| {
+            thread.native_id().or_else(|| {
+                std::thread::sleep(Duration::from_millis(1));
+                None
+            })
+        });
+        PyMcapLog {
+            path,
+            topics,
+            sender,
+            native_id,
+            state: Mutex::new((Some(thread), None)),
+        }
+    }
+
     fn channel(&self, topic: &str) -> PyResult<ChannelId> {
         self.topics.get(topic).copied().ok_or_else(|| {
             LogError::new_err(format!(
@@ -97,67 +127,22 @@ impl PyMcapLog {
         chunk_size: u64,
         max_queue: usize,
     ) -> PyResult<Self> {
-        if !(flush_interval_s.is_finite() && flush_interval_s > 0.0) {
-            return Err(input(format!(
-                "flush_interval_s must be a positive number, got {flush_interval_s}"
-            )));
-        }
-        let channels = channels
-            .into_iter()
-            .map(
-                |(topic, schema_name, schema_encoding, schema_data, message_encoding)| {
-                    ChannelSpec {
-                        topic,
-                        schema_name,
-                        schema_encoding,
-                        schema_data: schema_data.as_bytes().to_vec(),
-                        message_encoding,
-                    }
-                },
-            )
-            .collect();
-        let mut spec = LogSpec::new(library, version, offset_now_ns(), channels);
-        spec.chunk_size_bytes = chunk_size;
-        if let Some(m) = metadata {
-            for item in m.items()?.iter() {
-                let (name, record): (String, BTreeMap<String, String>) = item.extract()?;
-                spec.metadata.push((name, record));
-            }
-        }
-        spec.attachments = attachments
-            .into_iter()
-            .map(|(name, media_type, data)| AttachmentSpec {
-                name,
-                media_type,
-                data: data.as_bytes().to_vec(),
-            })
-            .collect();
-        let interval = Duration::from_secs_f64(flush_interval_s);
-        let (thread, sender, topics) = py
+        let interval = flush_interval(flush_interval_s)?;
+        let spec = log_spec(
+            channels,
+            metadata,
+            attachments,
+            library,
+            version,
+            chunk_size,
+        )?;
+        let (thread, sender) = py
             .detach(|| {
                 let log = McapLog::create(&path, &spec)?;
-                let topics = spec
-                    .channels
-                    .iter()
-                    .map(|c| log.channel(&c.topic).map(|id| (c.topic.clone(), id)))
-                    .collect::<Result<HashMap<_, _>, _>>()?;
-                let (thread, sender) = LogThread::spawn(log, interval, max_queue)?;
-                Ok((thread, sender, topics))
+                LogThread::spawn(log, interval, max_queue)
             })
             .map_err(log_err)?;
-        let native_id = (0..100).find_map(|_| {
-            thread.native_id().or_else(|| {
-                std::thread::sleep(Duration::from_millis(1));
-                None
-            })
-        });
-        Ok(PyMcapLog {
-            path,
-            topics,
-            sender,
-            native_id,
-            state: Mutex::new((Some(thread), None)),
-        })
+        Ok(PyMcapLog::from_thread(path, &spec, thread, sender))
     }
 
     /// Log one message; `time_ns`/`publish_ns` are CLOCK_MONOTONIC ns. Never blocks.
@@ -259,6 +244,56 @@ impl PyMcapLog {
     ) -> PyResult<()> {
         self.close(py).map(|_| ())
     }
+}
+
+/// The flush interval of a Python argument (s).
+pub fn flush_interval(flush_interval_s: f64) -> PyResult<Duration> {
+    if !(flush_interval_s.is_finite() && flush_interval_s > 0.0) {
+        return Err(input(format!(
+            "flush_interval_s must be a positive number, got {flush_interval_s}"
+        )));
+    }
+    Ok(Duration::from_secs_f64(flush_interval_s))
+}
+
+/// The [`LogSpec`] of the constructor's arguments (offset taken now).
+pub fn log_spec(
+    channels: Vec<ChannelTuple<'_>>,
+    metadata: Option<&Bound<'_, PyMapping>>,
+    attachments: Vec<AttachmentTuple<'_>>,
+    library: String,
+    version: &str,
+    chunk_size: u64,
+) -> PyResult<LogSpec> {
+    let channels = channels
+        .into_iter()
+        .map(
+            |(topic, schema_name, schema_encoding, schema_data, message_encoding)| ChannelSpec {
+                topic,
+                schema_name,
+                schema_encoding,
+                schema_data: schema_data.as_bytes().to_vec(),
+                message_encoding,
+            },
+        )
+        .collect();
+    let mut spec = LogSpec::new(library, version, offset_now_ns(), channels);
+    spec.chunk_size_bytes = chunk_size;
+    if let Some(m) = metadata {
+        for item in m.items()?.iter() {
+            let (name, record): (String, BTreeMap<String, String>) = item.extract()?;
+            spec.metadata.push((name, record));
+        }
+    }
+    spec.attachments = attachments
+        .into_iter()
+        .map(|(name, media_type, data)| AttachmentSpec {
+            name,
+            media_type,
+            data: data.as_bytes().to_vec(),
+        })
+        .collect();
+    Ok(spec)
 }
 
 /// Unix time minus CLOCK_MONOTONIC now (ns), as the Python recorder takes it at start.
