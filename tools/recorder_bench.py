@@ -2,14 +2,15 @@
 
     python tools/recorder_bench.py [--seconds 60] [--flush-interval-s 0.05] [--json]
 
-Feeds each writer, in turn and in this one process, ``--seconds`` of a server-like log in
-real time: per 1 kHz tick a ReceivedMotion (92 B), a PlatformCommand (196 B) and a TickTiming
-(106 B), a ``/status`` JSON at 10 Hz and a few ``/events``. A first pass with no writer gives
-the producer's own cost (the baseline). Prints per writer: process CPU per second of log
-(CPU s / log s, as % of one core, and less the baseline), the writer thread's own CPU, the
-wall time of the longest flush (chunk close and write), the producer's lateness (p99 / max:
-what the writer costs the other threads of the process, e.g. through the GIL), the peak RSS
-growth, the close (finish) time and the file size; then the Rust/Python ratios.
+Feeds each writer in turn, each in a fresh child process (so that one's heap does not serve
+the next), ``--seconds`` of a server-like log in real time: per 1 kHz tick a ReceivedMotion
+(92 B), a PlatformCommand (196 B) and a TickTiming (106 B), a ``/status`` JSON at 10 Hz and
+a few ``/events``. A first pass with no writer gives the producer's own cost (the baseline).
+Prints per writer: process CPU per second of log (CPU s / log s, as % of one core, and less
+the baseline), the writer thread's own CPU, the wall time of the longest flush (chunk close
+and write), the producer's lateness (p99 / max: what the writer costs the other threads of
+the process, e.g. through the GIL), the peak RSS growth, the close (finish) time and the
+file size; then the Rust/Python ratios.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -138,27 +141,40 @@ def run_one(
     }
 
 
+def _child(name: str, seconds: float, flush_interval_s: float) -> dict[str, float]:
+    """One writer's figures, in this process."""
+    pool = payload_pool()
+    assert [len(p) for p in pool[0]] == [92, 196, 106], [len(p) for p in pool[0]]
+    with tempfile.TemporaryDirectory(prefix="recorder-bench-") as tmp:
+        path = Path(tmp) / f"{name}.mcap"
+        makers: dict[str, Callable[[], Any]] = {
+            "baseline": _NoWriter,
+            "python": lambda: Recorder(path, flush_interval_s=flush_interval_s),
+            "rust": lambda: open_mcap_log(path, flush_interval_s=flush_interval_s),
+        }
+        out = run_one(makers[name], seconds, pool)
+        if path.exists():
+            out["file_mib"] = path.stat().st_size / 2**20
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="log seconds per writer")
     ap.add_argument("--flush-interval-s", type=float, default=0.05)
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--only", choices=("baseline", "python", "rust"), help=argparse.SUPPRESS)
     args = ap.parse_args()
-    pool = payload_pool()
-    assert [len(p) for p in pool[0]] == [92, 196, 106], [len(p) for p in pool[0]]
+    fi = args.flush_interval_s
+    if args.only:  # a child: one writer, figures as JSON
+        print(json.dumps(_child(args.only, args.seconds, fi)))
+        return
     results: dict[str, dict[str, float]] = {}
-    with tempfile.TemporaryDirectory(prefix="recorder-bench-") as tmp:
-        paths = {"python": Path(tmp) / "python.mcap", "rust": Path(tmp) / "rust.mcap"}
-        fi = args.flush_interval_s
-        makers: dict[str, Callable[[], Any]] = {
-            "baseline": _NoWriter,
-            "python": lambda: Recorder(paths["python"], flush_interval_s=fi),
-            "rust": lambda: open_mcap_log(paths["rust"], flush_interval_s=fi),
-        }
-        for name, make in makers.items():
-            results[name] = run_one(make, args.seconds, pool)
-            if name in paths:
-                results[name]["file_mib"] = paths[name].stat().st_size / 2**20
+    for name in ("baseline", "python", "rust"):
+        cmd = [sys.executable, __file__, "--only", name, "--seconds", str(args.seconds),
+               "--flush-interval-s", str(fi)]  # fmt: skip
+        done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        results[name] = json.loads(done.stdout)
     base = results["baseline"]["cpu_per_log_s"]
     for name in ("python", "rust"):
         results[name]["cpu_less_baseline_per_log_s"] = results[name]["cpu_per_log_s"] - base
