@@ -77,7 +77,7 @@ def test_the_rust_log_reads_back_as_the_python_one(tmp_path: Path) -> None:
             2, 15, 400, 401, t0, t0, t0, t0, t0, 1.0, 2.0, [0] * 4, [0] * 4, [0] * 2))  # fmt: skip
         stats = rec.close()
         assert stats.messages["/platform/command"] == 400 and stats.dropped == 0
-        assert stats.flushes >= 2 and stats.longest_flush_s > 0
+        assert stats.flushes >= 2 and 0 < stats.longest_flush_s <= stats.total_flush_s
     py, rs = _contents(logs["py"]), _contents(logs["rs"])
     assert rs["header"] == py["header"] == ("ros2", LIBRARY)
     for key in ("schemas", "channels", "metadata", "attachments", "counts", "bounds"):

@@ -7,10 +7,10 @@ the next), ``--seconds`` of a server-like log in real time: per 1 kHz tick a Rec
 (92 B), a PlatformCommand (196 B) and a TickTiming (106 B), a ``/status`` JSON at 10 Hz and
 a few ``/events``. A first pass with no writer gives the producer's own cost (the baseline).
 Prints per writer: process CPU per second of log (CPU s / log s, as % of one core, and less
-the baseline), the writer thread's own CPU, the wall time of the longest flush (chunk close
-and write), the producer's lateness (p99 / max: what the writer costs the other threads of
-the process, e.g. through the GIL), the peak RSS growth, the close (finish) time and the
-file size; then the Rust/Python ratios.
+the baseline), the writer thread's own CPU, the mean and longest wall time of a flush (chunk
+close and write), the producer's lateness (p99 / max: what the writer costs the other
+threads of the process, e.g. through the GIL), the peak RSS growth, the close (finish) time
+and the file size; then the Rust/Python ratios.
 """
 
 from __future__ import annotations
@@ -132,6 +132,7 @@ def run_one(
         "cpu_per_log_s": cpu_s / log_s,
         "writer_thread_cpu_per_log_s": thread_cpu / log_s,
         "longest_flush_ms": stats.longest_flush_s * 1e3 if stats else 0.0,
+        "mean_flush_ms": stats.total_flush_s * 1e3 / max(1, stats.flushes) if stats else 0.0,
         "flushes": float(stats.flushes) if stats else 0.0,
         "dropped": float(stats.dropped) if stats else 0.0,
         "producer_late_p99_us": float(np.percentile(late_us, 99)),
@@ -191,7 +192,8 @@ def main() -> None:
         ("process CPU per log second (% of one core)", "cpu_per_log_s", 100.0, "{:.1f} %"),
         ("  less the producer's own (baseline)", "cpu_less_baseline_per_log_s", 100.0, "{:.1f} %"),
         ("writer thread CPU (% of one core)", "writer_thread_cpu_per_log_s", 100.0, "{:.1f} %"),
-        ("longest flush (chunk close + write)", "longest_flush_ms", 1.0, "{:.2f} ms"),
+        ("mean flush (chunk close + write)", "mean_flush_ms", 1.0, "{:.3f} ms"),
+        ("longest flush", "longest_flush_ms", 1.0, "{:.2f} ms"),
         ("producer lateness p99", "producer_late_p99_us", 1.0, "{:.0f} µs"),
         ("producer lateness max", "producer_late_max_us", 1.0, "{:.0f} µs"),
         ("peak RSS growth", "rss_peak_growth_mib", 1.0, "{:.1f} MiB"),

@@ -48,6 +48,8 @@ pub struct LogStats {
     pub dropped: u64,
     /// Wall time of the longest flush (ns).
     pub longest_flush_ns: u64,
+    /// Wall time of all flushes (ns).
+    pub total_flush_ns: u64,
 }
 
 struct Channel {
@@ -180,6 +182,7 @@ impl McapLog {
         let took_ns = u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX);
         self.stats.flushes += 1;
         self.stats.longest_flush_ns = self.stats.longest_flush_ns.max(took_ns);
+        self.stats.total_flush_ns = self.stats.total_flush_ns.saturating_add(took_ns);
         Ok(())
     }
 

@@ -42,6 +42,7 @@ fn recorder_stats(py: Python<'_>, path: &std::path::Path, s: LogStats) -> PyResu
         .getattr("RecorderStats")?;
     let kwargs = PyDict::new(py);
     kwargs.set_item("longest_flush_s", s.longest_flush_ns as f64 * 1e-9)?;
+    kwargs.set_item("total_flush_s", s.total_flush_ns as f64 * 1e-9)?;
     let stats = cls.call(
         (path.display().to_string(), messages, s.flushes, s.dropped),
         Some(&kwargs),

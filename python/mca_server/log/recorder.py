@@ -59,6 +59,7 @@ class RecorderStats:
     flushes: int = 0
     dropped: int = 0
     longest_flush_s: float = 0.0  # wall time of the longest flush (chunk close + write)
+    total_flush_s: float = 0.0  # wall time of all flushes
 
 
 _STOP = object()
@@ -180,6 +181,7 @@ class Recorder:
                     self._spill_chunk_indexes()
                     took_s = time.perf_counter() - flush_start
                     self.stats.longest_flush_s = max(self.stats.longest_flush_s, took_s)
+                    self.stats.total_flush_s += took_s
                     self.stats.flushes += 1
                     next_flush = time.monotonic() + self.flush_interval_s
             # drain what is left, then finish the file
