@@ -87,11 +87,15 @@ def test_rust_and_python_reject_the_same_payloads_with_the_same_reason(payload: 
     assert str(ours.value) == str(ref.value)
 
 
-def _feed(pub: object, stop_feed: threading.Event, t0_seq: int) -> None:
+def _feed(
+    pub: object, stop_feed: threading.Event, t0_seq: int, sent: list[tuple[int, int]]
+) -> None:
+    """Send at 1 kHz; ``sent`` gets ``(seq, CLOCK_MONOTONIC ns)`` of each put."""
     seq = t0_seq
     next_ns = time.monotonic_ns()
     while not stop_feed.is_set():
         fx = 0.5 * np.sin(seq * 1e-3)
+        sent.append((seq, time.monotonic_ns()))
         pub.put(protocol.encode_vehicle_motion(seq, time.monotonic_ns(), [fx, 0.0, 9.81],  # type: ignore[attr-defined]
                                                [0.0, 0.0, 0.0]))  # fmt: skip
         seq += 1
@@ -99,8 +103,10 @@ def _feed(pub: object, stop_feed: threading.Event, t0_seq: int) -> None:
         time.sleep(max(0.0, (next_ns - time.monotonic_ns()) / 1e9))
 
 
-def _gil_hold_run(tmp_path: Path) -> tuple[np.ndarray, dict[str, int], list[int]]:
-    """Commands seen by another process, the logged hold, the /status log times."""
+def _gil_hold_run(
+    tmp_path: Path,
+) -> tuple[np.ndarray, dict[str, int], list[int], list[tuple[int, int]]]:
+    """Commands seen by another process, the logged hold, the /status log times, the sends."""
     port, rig = free_port(), f"gil{os.getpid()}"
     ep = f"tcp/127.0.0.1:{port}"
     cfg = write_config(tmp_path, rig)
@@ -113,9 +119,10 @@ def _gil_hold_run(tmp_path: Path) -> tuple[np.ndarray, dict[str, int], list[int]
     collector = start_collector(ep, rig, tmp_path / "commands.bin")
     sess = client(ep)
     stop_feed = threading.Event()
+    sent: list[tuple[int, int]] = []
     try:
         pub = sess.declare_publisher(f"mca/{rig}/vehicle/motion", **HOT_QOS)
-        feeder = threading.Thread(target=_feed, args=(pub, stop_feed, 1), daemon=True)
+        feeder = threading.Thread(target=_feed, args=(pub, stop_feed, 1, sent), daemon=True)
         feeder.start()
         time.sleep(0.5)
         assert control(sess, f"mca/{rig}/control", "engage")[0]
@@ -133,11 +140,11 @@ def _gil_hold_run(tmp_path: Path) -> tuple[np.ndarray, dict[str, int], list[int]
     holds = [e for e in d.events if e.get("kind") == "gil_held"]
     assert len(holds) == 1, d.events
     status_t = sorted(int(t) for t in d.log.topic("/status").log_time_ns)
-    return cmds, holds[0], status_t
+    return cmds, holds[0], status_t, sent
 
 
 def test_commands_and_inputs_keep_flowing_while_the_gil_is_held(tmp_path: Path) -> None:
-    cmds, hold, status_t = _gil_hold_run(tmp_path)
+    cmds, hold, status_t, sent = _gil_hold_run(tmp_path)
     held_s = (hold["end_unix_ns"] - hold["start_unix_ns"]) / 1e9
     assert held_s >= 0.19
     # the interpreter really stood still: no status was put for most of the hold
@@ -150,12 +157,17 @@ def test_commands_and_inputs_keep_flowing_while_the_gil_is_held(tmp_path: Path) 
     # gross bounds (a loaded 2-core machine): most ticks published, most inputs applied
     assert len(during) >= 0.5 * held_s * 1000, len(during)
     assert np.all(np.diff(during["seq"].astype(np.int64)) == 1)
-    assert len(np.unique(during["input_seq"])) >= 0.4 * held_s * 1000
+    # the inputs sent during the hold were applied during it (the sender is a Python thread
+    # of this process: on a loaded machine it may send fewer, or in bunches)
+    in_hold = [q for q, t in sent if hold["start_ns"] <= t <= hold["end_ns"] - 20_000_000]
+    assert len(in_hold) >= 20, f"the test's sender sent {len(in_hold)} samples in the hold"
+    assert int(during["input_seq"].max()) >= max(in_hold)
+    assert len(np.unique(during["input_seq"])) >= 10
 
 
 @pytest.mark.timing
 def test_commands_stay_on_the_1khz_grid_while_the_gil_is_held(tmp_path: Path) -> None:
-    cmds, hold, _ = _gil_hold_run(tmp_path)
+    cmds, hold, _, _ = _gil_hold_run(tmp_path)
     held_s = (hold["end_unix_ns"] - hold["start_unix_ns"]) / 1e9
     during = cmds[
         (cmds["stamp_ns"] >= hold["start_unix_ns"]) & (cmds["stamp_ns"] <= hold["end_unix_ns"])

@@ -448,6 +448,10 @@ class Link:
     ) -> list[tuple[str, list[int], list[int], list[bytes]]]:
         """Up to ``max_records`` log records grouped by topic: (topic, log_ns, publish_ns,
         payloads), CLOCK_MONOTONIC ns, each group in queue order."""
+    def record_to(self, log: McapLog) -> None:
+        """From now on the publisher thread hands every log record to ``log`` (the Rust
+        writer) every few ms, without Python; ``drain_log`` then returns nothing. LogError if
+        ``log`` lacks one of the data plane's channels."""
     def pending_log(self) -> int:
         """Log records waiting for ``drain_log``."""
     def status(self) -> dict[str, Any]:

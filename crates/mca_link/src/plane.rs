@@ -36,6 +36,10 @@ pub enum Outlet {
     Actuators,
 }
 
+/// Where the publisher thread hands the log records when a writer takes them directly
+/// ([`Plane::forward_log`]).
+pub type LogForward = Box<dyn FnMut(Vec<LogRecord>) + Send>;
+
 /// A hexapod's set-points for one published command.
 struct SetPoints {
     rails: u8,
@@ -95,6 +99,8 @@ pub struct Plane {
     holding: AtomicBool,
     /// The tick thread publishes each command ([`Plane::publish_on_tick`]).
     on_tick: AtomicBool,
+    /// A log writer that takes the records from the publisher thread ([`Plane::forward_log`]).
+    forward: Mutex<Option<LogForward>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -141,6 +147,7 @@ impl Plane {
             guard: None,
             holding: AtomicBool::new(false),
             on_tick: AtomicBool::new(false),
+            forward: Mutex::new(None),
         }
     }
 
@@ -220,6 +227,12 @@ impl Plane {
         while let Some(event) = self.engine.pop_event() {
             self.on_event(event);
         }
+        if let Some(forward) = lock(&self.forward).as_mut() {
+            let records = self.log.drain(usize::MAX);
+            if !records.is_empty() {
+                forward(records);
+            }
+        }
         !stopping
     }
 
@@ -278,6 +291,13 @@ impl Plane {
             .set_record_sink(Some(Box::new(move |rec: &TickRecord| {
                 plane.publish(rec, &mut put);
             })));
+    }
+
+    /// Hand every log record to `forward` from the publisher thread (each pump, in queue
+    /// order, the JSON ones first) instead of leaving them for [`LogQueue::drain`]: a log
+    /// writer in Rust takes them without a Python thread in between.
+    pub fn forward_log(&self, forward: LogForward) {
+        *lock(&self.forward) = Some(forward);
     }
 
     /// Back to publishing from the publisher thread ([`Plane::publish_on_tick`]).

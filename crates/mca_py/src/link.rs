@@ -9,12 +9,14 @@ use mca_link::queries::PendingQuery;
 use mca_link::records::{LogRecord, TOPICS};
 use mca_link::wire;
 use mca_link::{Link, LinkConfig};
+use mca_log::Record;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use crate::engine::PyEngine;
 use crate::errors::{input, McaError, ProtocolError, StateError};
 use crate::kinematics::PyHexapod;
+use crate::mcap_log::PyMcapLog;
 use crate::names;
 
 /// Longest uninterrupted wait before Python signals (Ctrl-C) are checked.
@@ -128,6 +130,28 @@ impl PyLink {
     fn drain_log<'py>(&self, py: Python<'py>, max_records: usize) -> Vec<TopicBatch<'py>> {
         let records = self.link.plane().log().drain(max_records);
         group(py, &records)
+    }
+
+    /// From now on the publisher thread hands every log record to `log` (the Rust writer),
+    /// every few ms, without Python; ``drain_log`` then returns nothing. LogError if `log`
+    /// lacks one of the data plane's channels.
+    fn record_to(&self, log: PyRef<'_, PyMcapLog>) -> PyResult<()> {
+        let names: Vec<&str> = TOPICS.iter().map(|t| t.name()).collect();
+        let (sender, ids) = log.feed(&names)?;
+        self.link
+            .plane()
+            .forward_log(Box::new(move |records: Vec<LogRecord>| {
+                for r in records {
+                    let k = TOPICS.iter().position(|t| *t == r.topic).unwrap_or(0);
+                    sender.push(Record {
+                        channel: ids[k],
+                        log_ns: r.log_ns,
+                        publish_ns: r.publish_ns,
+                        data: r.data,
+                    });
+                }
+            }));
+        Ok(())
     }
 
     /// Records waiting for the recorder.

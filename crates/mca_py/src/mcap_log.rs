@@ -91,6 +91,16 @@ impl PyMcapLog {
         }
     }
 
+    /// A producer's end of this log's queue and the channel of each of `topics` (for the
+    /// data plane, which feeds the log from Rust).
+    pub fn feed(&self, topics: &[&str]) -> PyResult<(LogSender, Vec<ChannelId>)> {
+        let ids = topics
+            .iter()
+            .map(|t| self.channel(t))
+            .collect::<PyResult<_>>()?;
+        Ok((self.sender.clone(), ids))
+    }
+
     fn channel(&self, topic: &str) -> PyResult<ChannelId> {
         self.topics.get(topic).copied().ok_or_else(|| {
             LogError::new_err(format!(

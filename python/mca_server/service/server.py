@@ -13,10 +13,13 @@ plane, on the same session:
 - **control** thread: takes the ``control`` and ``config`` queries from the link's bounded
   inbox (GIL released while waiting) and answers them; a control request is queued for
   the next tick and answered with the tick's verdict;
-- **log** thread: moves the link's log records (bounded queue; what does not fit is
-  counted, status ``log_dropped``) to the recorder and puts the status at
-  ``service.status_rate_hz``;
-- **recorder** (``mca_server.log.recorder``): writes the MCAP file, flushing every 50 ms.
+- **status** thread: puts the status at ``service.status_rate_hz`` (and logs it).
+
+The MCAP log is written by a Rust thread (``_core.McapLog``, crate ``mca_log``; the file
+the Python ``Recorder`` writes, flushed every ``service.flush_interval_s``): the data
+plane's publisher thread hands it every record (bounded queues; what does not fit is
+counted, status ``log_dropped`` / ``recorder_dropped``), Python only adds its own events
+and the status.
 
 A liveliness token ``<prefix>/<rig>/alive`` is held while the server runs. ``SIGINT`` /
 ``SIGTERM`` stop it cleanly: inputs stop, the engine stops, the last commands are
@@ -41,7 +44,7 @@ import zenoh
 from mca_server.config import Config
 from mca_server.errors import McaError, StateError
 from mca_server.kinematics import hexapod
-from mca_server.log.recorder import Recorder
+from mca_server.log.channels import open_mcap_log
 from mca_server.native import core_hash, native_core
 from mca_server.service.process_memory import lock_memory, tune_malloc
 from mca_server.service.table_choice import check_table_matches
@@ -84,7 +87,7 @@ class Server:
         self.log_path = options.log_path or self._default_log_path()
         self.engine: Any = None
         self.link: Any = None
-        self.recorder: Recorder | None = None
+        self.recorder: Any = None  # the Rust MCAP writer (_core.McapLog)
         self.realtime = ""  # outcome of the SCHED_FIFO requests and the memory lock
         self.memory = ""  # outcome of the malloc tuning
         self._commands_published = 0
@@ -122,7 +125,7 @@ class Server:
         attachments = [("config.json", "application/json", json.dumps(doc["config"]).encode())]
         if len(table_bytes) <= self.options.attach_table_max_bytes:
             attachments.append((self.table_path.name, "application/octet-stream", table_bytes))
-        self.recorder = Recorder(
+        self.recorder = open_mcap_log(
             self.log_path,
             metadata={
                 "config": {
@@ -165,12 +168,16 @@ class Server:
         except McaError as exc:  # endpoint busy, bad TLS files...
             self.recorder.close()
             raise McaError(str(exc)) from None
+        self.link.record_to(self.recorder)  # the log records go Rust to Rust
         self.engine.start()
         self.link.start()
         self.realtime = self._realtime_outcome(prio)
         self._event("info", what="started", table_hash=self.table_hash, memory=self.memory,
                     realtime=self.realtime)  # fmt: skip
-        for name, target in (("mca-control", self._control_loop), ("mca-log", self._log_loop)):
+        for name, target in (
+            ("mca-control", self._control_loop),
+            ("mca-status", self._status_loop),
+        ):
             t = threading.Thread(target=target, name=name, daemon=True)
             t.start()
             self._threads.append(t)
@@ -213,7 +220,6 @@ class Server:
         for t in self._threads:
             t.join(timeout=1.0)
         if self.link is not None:
-            self._drain_log()
             self._commands_published = int(self.link.status()["commands_published"])
         self._event("info", what="stopped")
         if self.recorder is not None:
@@ -228,21 +234,14 @@ class Server:
 
     # ---- threads -----------------------------------------------------------------------
 
-    def _log_loop(self) -> None:
+    def _status_loop(self) -> None:
         period = 1.0 / self.cfg.service.status_rate_hz
         while not self._stop.is_set():
             time.sleep(_POLL_S)
-            self._drain_log()
             now = time.monotonic()
             if now - self._last_status >= period:
                 self._last_status = now
                 self._publish_status()
-
-    def _drain_log(self) -> None:
-        rec = self.recorder
-        assert rec is not None
-        for topic, times_ns, publish_ns, datas in self.link.drain_log():
-            rec.put_many(topic, times_ns, datas, publish_ns)
 
     def _status(self) -> dict[str, Any]:
         st = dict(self.engine.status())
@@ -250,7 +249,7 @@ class Server:
         dropped = link.pop("log_dropped")
         st.update(link)
         st["log_dropped"] = sum(dropped.values())
-        st["recorder_dropped"] = self.recorder.stats.dropped if self.recorder else 0
+        st["recorder_dropped"] = self.recorder.dropped if self.recorder else 0
         st["rig"] = self.cfg.service.rig
         st["io_realtime"] = self.realtime
         st["memory"] = self.memory
