@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fidelity_helpers import fast_config
 from mca_server.drives import scenarios
+from mca_server.errors import ConfigError
 from mca_server.fidelity import evaluate, metrics, tuning
 
 
@@ -35,6 +37,11 @@ def test_pareto_front_and_grid_variants() -> None:
     v = tuning.variants(None, {"cueing.xy.braking_time_s": [1.0, 2.0]})
     assert [c.cueing["sway"].braking_time_s for _, c in v] == [1.0, 2.0]
     assert [c.cueing["surge"].braking_time_s for _, c in v] == [1.0, 2.0]
+    # integer keys take integer literals; a float literal is refused by name
+    grid = tuning.parse_grid(["mpc.horizon=10,15", "mpc.sample_time_s=0.2"])
+    assert [c.mpc.horizon for _, c in tuning.variants(None, grid)] == [10, 15]
+    with pytest.raises(ConfigError, match=r"mpc\.horizon"):
+        tuning.variants(None, tuning.parse_grid(["mpc.horizon=10.0"]))
 
 
 def test_core_run_ticks_like_cue_and_reports_the_bounds() -> None:

@@ -39,6 +39,16 @@ DEFAULT_GRID: dict[str, list[float]] = {
 }
 
 
+def _number(text: str) -> float:
+    """A grid value: an integer literal stays an int (integer keys such as
+    ``mpc.horizon`` accept only those), anything else is a float."""
+    text = text.strip()
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
 def parse_grid(items: Sequence[str]) -> dict[str, list[float]]:
     grid: dict[str, list[float]] = {}
     for item in items:
@@ -46,7 +56,7 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[float]]:
         if not sep or not values:
             raise ConfigError(f"--grid '{item}': expected KEY=V1,V2,...")
         try:
-            grid[key.strip()] = [float(v) for v in values.split(",")]
+            grid[key.strip()] = [_number(v) for v in values.split(",")]
         except ValueError:
             raise ConfigError(f"--grid '{item}': values must be numbers") from None
     return grid
