@@ -104,11 +104,13 @@ def test_cost_matches_eq16(axis):
     g = CFG.mpc.gravity_m_s2
     rng = np.random.default_rng(4)
 
+    decay = CFG.cueing[axis].reference_decay  # the table predicts r_k = decay^k r_0
+
     def direct(theta, z):
         x, moves = _simulate(p, CFG, axis, theta, z)
-        ref = theta[-1]
         j = 0.0
         for k in range(p.horizon):
+            ref = theta[-1] * decay**k
             if axis == "yaw":
                 err = x[k + 1][1] - ref
             elif p.n_theta == 5:
@@ -131,6 +133,26 @@ def test_cost_matches_eq16(axis):
         cond1 = 0.5 * z1 @ p.H @ z1 + q @ z1
         cond2 = 0.5 * z2 @ p.H @ z2 + q @ z2
         assert cond1 - cond2 == pytest.approx(direct(theta, z1) - direct(theta, z2), rel=1e-9)
+
+
+def test_the_reference_predictor_changes_only_the_reference_coupling():
+    def with_decay(d: float) -> config.Config:
+        return config.loads(config.default_text() + f"\n[cueing.heave]\nreference_decay = {d}\n")
+
+    # the seed's constant reference, written out, is the config it was without the key
+    assert with_decay(1.0).hash == config.default().hash
+    assert "reference_decay" not in with_decay(1.0).to_dict()["cueing"]["heave"]
+    const, fading = build_problem(with_decay(1.0), "heave"), build_problem(with_decay(0.5), "heave")
+    for name in ("H", "A", "b", "S", "theta_min", "theta_max"):
+        assert np.array_equal(getattr(const, name), getattr(fading, name)), name
+    assert np.array_equal(const.F[:, :-1], fading.F[:, :-1])
+    # ∂q/∂ref = -2 w_sf Σ_k d^k ∂a_k/∂z: move 0 is step 0 only, the blocked move the rest
+    w = CFG.cueing["heave"].weights.specific_force
+    n = CFG.mpc.horizon
+    assert const.F[:, -1] == pytest.approx([-2 * w, -2 * w * (n - 1)])
+    assert fading.F[:, -1] == pytest.approx([-2 * w, -2 * w * sum(0.5**k for k in range(1, n))])
+    with pytest.raises(config.ConfigError, match=r"cueing\.heave\.reference_decay"):
+        with_decay(1.5)
 
 
 def test_non_mpc_axis_is_an_error():

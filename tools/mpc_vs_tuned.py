@@ -1,9 +1,11 @@
 """The explicit MPC of config variants against the tuned washout, per drive set.
 
-    python tools/mpc_vs_tuned.py [--config C.toml] [--grid KEY=V1,V2,...]... [--sets @tune,@test]
+    python tools/mpc_vs_tuned.py [--config C.toml] [--grid KEY=V1,V2,...]... [--variant V.toml]...
+                                 [--sets @tune,@test,@builtin] [--per-drive]
 
 Every grid point (``mca tune``'s grid syntax: ``cueing.xy.<key>`` sets surge and sway
-together; no grid = the base config alone) gets its table built, then the explicit MPC and
+together; ``--variant`` adds whole config files; neither = the base config alone) gets its
+table built, then the explicit MPC and
 the packaged tuned washout of the base config (``mca tune --washout``) cue every drive of
 every set (``@tune``, ``@test``, ``@builtin``, or drive names). Per variant and set it prints
 the mean and worst ``rmse_sf`` ratio MPC / tuned washout, the number of drives at or below
@@ -36,6 +38,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", help="base config TOML (default: the built-in default)")
     ap.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...")
+    ap.add_argument("--variant", action="append", default=[], metavar="V.toml")
     ap.add_argument("--sets", default="@tune,@test", help="comma-separated drive sets/names")
     ap.add_argument("--per-drive", action="store_true", help="print every drive's ratio")
     ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: cores)")
@@ -46,7 +49,9 @@ def main() -> int:
     every = [d for s in sets for d in drives[s]]
     base = config.load(args.config) if args.config else config.default()
     grid = tuning.parse_grid(args.grid)
-    variants = tuning.variants(args.config, grid) if grid else [("base", base)]
+    variants = tuning.variants(args.config, grid) if grid else []
+    variants += [(path, config.load(path)) for path in args.variant]
+    variants = variants or [("base", base)]
     workers = args.jobs or None
     evaluate.prepare_tables([c for _, c in variants])
     evaluate.tuned(base)

@@ -80,6 +80,8 @@ class AxisCueing:
     tilt_braking_decel_rad_s2: float
     tilt_rate_time_constant_s: float
     weights: Weights
+    #: The table's reference predictor: r_k = r_0 * reference_decay^k (1: constant).
+    reference_decay: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -174,6 +176,9 @@ class Config:
         data: dict[str, Any] = _asdict(self)
         if data["hexapod"] is None:  # per-DOF platforms keep their hash
             del data["hexapod"]
+        for cue in data["cueing"].values():
+            if cue["reference_decay"] == 1.0:  # the seed's constant reference keeps its hash
+                del cue["reference_decay"]
         return data
 
     @property
@@ -419,6 +424,7 @@ def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
         tilt_braking_decel_rad_s2=t["tilt_braking_decel"],
         tilt_rate_time_constant_s=t["tilt_rate_time_constant_s"],
         weights=weights,
+        reference_decay=v["reference_decay"],
     )
 
 

@@ -58,6 +58,14 @@ CUEING_COMMON = {
     ),
     "braking_decel": Key(0.5, 0.01, 100.0, "m/s^2 (yaw: deg/s^2)", "u_thd of table 2 / eq. (14)"),
     "velocity_time_constant_s": Key(0.3, 0.01, 10.0, "s", "T_v of the velocity-limit law"),
+    "reference_decay": Key(
+        1.0,
+        0.0,
+        1.0,
+        "",
+        "reference predictor of the table: r_k = r_0 * decay^k over the horizon (1: the "
+        "seed's constant reference)",
+    ),
 }
 CUEING_TILT = {
     "tilt_braking_time_s": Key(1.0, 0.05, 10.0, "s", "braking time of the tilt condition"),

@@ -5,7 +5,9 @@ Derivation with the seed's equation numbers: ``docs/formulation.md``. The result
     min_z ½ zᵀHz + (Fθ + f)ᵀz   s.t.   A z ≤ b + S θ,   θ_min ≤ θ ≤ θ_max
 
 where z stacks the ``Nc`` free moves (move blocking: u_k = u_{Nc-1} for k ≥ Nc-1) and θ is
-the augmented state of eq. (7) (platform state plus the reference, held constant: A_r = 1).
+the augmented state of eq. (7) (platform state plus the reference r_0; the reference model
+of eq. (6) predicts r_k = d^k r_0 with d = ``cueing.<axis>.reference_decay``, d = 1 being
+the seed's constant reference A_r = 1).
 The first ``n_u`` entries of z are the move applied now.
 """
 
@@ -165,7 +167,7 @@ def build_problem(cfg: Config, axis: str) -> MpQp:
             if two_dof:
                 tz, tth = state(k, 2)  # ... plus g·tilt (eq. 16, C_m third row)
                 ez, eth = ez + g * tz, eth + g * tth
-        ex.cost(w.specific_force, ez, eth - ref)
+        ex.cost(w.specific_force, ez, eth - cue.reference_decay**k * ref)
         for i, wi in enumerate(input_w):
             ex.cost(wi, *move(k, i))
     for k in range(1, n_steps + 1):
