@@ -8,7 +8,7 @@ from mca_server import config
 
 def fast_config() -> config.Config:
     text = config.default_text()
-    assert "horizon = 5" in text and "control_horizon = 2" in text
+    assert "\nhorizon = 10 " in text and "control_horizon = 2" in text
     text = text.replace("control_horizon = 2", "control_horizon = 1")
-    text = text.replace("\nhorizon = 5", "\nhorizon = 2")
+    text = text.replace("\nhorizon = 10 ", "\nhorizon = 2 ")
     return config.loads(text, source="<fast test config>")

@@ -32,7 +32,8 @@ def error_of(extra: str, drop: str = "") -> str:
 
 
 MPC_SECTION = (
-    "[mpc]\nsample_time_s = 0.1\nhorizon = 5\ncontrol_horizon = 2\nc_v = 1.0\nc_u = 0.45\n"
+    "[mpc]\nsample_time_s = 0.1\nhorizon = 10          # 1 s (the seed: 5; with a reference "
+    "predictor, docs/fidelity.md)\ncontrol_horizon = 2\nc_v = 1.0\nc_u = 0.45\n"
 )
 
 
@@ -42,7 +43,10 @@ def mpc_error(body: str) -> str:
 
 def test_default_config_has_the_seed_settings() -> None:
     cfg = config.default()
-    assert (cfg.mpc.horizon, cfg.mpc.control_horizon) == (5, 2)
+    # the seed's N = 5 grown to 10 with a decaying reference predictor (docs/fidelity.md)
+    assert (cfg.mpc.horizon, cfg.mpc.control_horizon) == (10, 2)
+    assert cfg.cueing["sway"].reference_decay == cfg.cueing["surge"].reference_decay == 0.95
+    assert cfg.cueing["heave"].reference_decay == cfg.cueing["yaw"].reference_decay == 1.0
     assert (cfg.mpc.c_v, cfg.mpc.c_u, cfg.mpc.sample_time_s) == (1.0, 0.45, 0.1)
     assert cfg.translation["surge"].position_m == 2.6
     pitch = cfg.rotation["pitch"]

@@ -312,7 +312,7 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
     seconds, laws = estimate_build_s(config.default())
     assert laws == 3 and seconds < 60  # surge and sway share one law
     long_cfg = tmp_path / "long.toml"
-    long_cfg.write_text(config.default_text().replace("horizon = 5", "horizon = 60"))
+    long_cfg.write_text(config.default_text().replace("horizon = 10 ", "horizon = 60 "))
     assert config.load(long_cfg).mpc.horizon == 60
     started: list[str] = []
 

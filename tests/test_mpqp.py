@@ -152,7 +152,7 @@ def test_two_dof_law_equals_clarabel_and_covers():
     # settings are built and verified by tools/bench_build.py and the build tests)
     text = (
         config.default_text()
-        .replace("horizon = 5", "horizon = 3")
+        .replace("horizon = 10 ", "horizon = 3 ")
         .replace("control_horizon = 2", "control_horizon = 1")
     )
     p = build_problem(config.loads(text), "sway")

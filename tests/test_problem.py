@@ -104,7 +104,8 @@ def test_cost_matches_eq16(axis):
     g = CFG.mpc.gravity_m_s2
     rng = np.random.default_rng(4)
 
-    decay = CFG.cueing[axis].reference_decay  # the table predicts r_k = decay^k r_0
+    decay = CFG.cueing[axis].reference_decay  # the default predicts r_k = decay^k r_0
+    assert decay == (0.95 if axis == "surge" else 1.0)
 
     def direct(theta, z):
         x, moves = _simulate(p, CFG, axis, theta, z)

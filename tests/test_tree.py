@@ -114,7 +114,7 @@ def test_regions_without_vertices_go_to_both_sides():
 def test_two_dof_tree_matches_scan():
     text = (
         config.default_text()
-        .replace("horizon = 5", "horizon = 3")
+        .replace("horizon = 10 ", "horizon = 3 ")
         .replace("control_horizon = 2", "control_horizon = 1")
     )
     p = build_problem(config.loads(text), "surge")

@@ -139,14 +139,16 @@ def test_batched_verification_flags_a_corrupted_law(heave, workers):
     rep = verify_table(heave, n_points=1500, seed=31, workers=workers)
     assert not rep.failures and rep.workers == workers and rep.points == 1500
     bad = copy.deepcopy(heave)
-    sizes = np.diff(bad.region_facet_offsets.astype(np.int64))
-    r = int(np.argsort(sizes)[len(sizes) // 2])  # a region of median facet count
-    bad.laws = bad.laws.copy()
-    bad.laws[r, 0, 0] += 1e-2  # the gain on the first parameter
-    # a point inside r (located in a dense sample), passed as an extra point
+    # of the regions a dense sample reaches, one of median facet count; a point inside it,
+    # passed as an extra point
     rng = np.random.default_rng(32)
     cand = rng.uniform(bad.theta_min, bad.theta_max, (20_000, bad.n_theta))
     where, inside = locate_all(bad, cand)
+    reached = np.unique(where[inside])
+    sizes = np.diff(bad.region_facet_offsets.astype(np.int64))[reached]
+    r = int(reached[np.argsort(sizes, kind="stable")[len(sizes) // 2]])
+    bad.laws = bad.laws.copy()
+    bad.laws[r, 0, 0] += 1e-2  # the gain on the first parameter
     in_r = cand[(where == r) & inside]
     assert in_r.shape[0] > 0
     pts = in_r[:1]

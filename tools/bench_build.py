@@ -33,7 +33,7 @@ DEFAULT_CASES = "heave:5:2,heave:10:2,heave:20:2,surge:5:2,surge:10:2"
 
 
 def _config(horizon: int, control_horizon: int) -> config.Config:
-    text = config.default_text().replace("horizon = 5", f"horizon = {horizon}")
+    text = config.default_text().replace("horizon = 10 ", f"horizon = {horizon} ")
     text = text.replace("control_horizon = 2", f"control_horizon = {control_horizon}")
     return config.loads(text)
 

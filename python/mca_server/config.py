@@ -454,7 +454,8 @@ def default_text() -> str:
 
 
 def default() -> Config:
-    """The default config (the seed's settings on a +-2.6 m rail simulator)."""
+    """The default config (the seed's settings on a +-2.6 m rail simulator; horizon and
+    reference predictor tuned over the drive library, docs/fidelity.md)."""
     return loads(default_text(), source="<default.toml>")
 
 

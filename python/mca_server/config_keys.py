@@ -44,7 +44,7 @@ ROTATION_LIMITS = {
 }
 MPC = {
     "sample_time_s": Key(0.1, 1e-3, 1.0, "s", "MPC model sampling time (eq. 16 dt)"),
-    "horizon": Key(5, 1, 60, "", "prediction horizon N", integer=True),
+    "horizon": Key(10, 1, 60, "", "prediction horizon N", integer=True),
     "control_horizon": Key(2, 1, 60, "", "control horizon Nc (move blocking)", integer=True),
     "c_v": Key(1.0, 0.01, 10.0, "", "velocity factor of the braking condition, eq. (12)"),
     "c_u": Key(0.45, 0.01, 10.0, "", "acceleration factor of the braking condition, eq. (12)"),
@@ -162,8 +162,19 @@ SERVICE = {
 # Per-axis defaults that differ from CUEING_COMMON.
 AXIS_DEFAULTS: dict[str, dict[str, Any]] = {
     # braking_decel / T_v tuned with `mca tune` over the built-in drives (docs/fidelity.md).
-    "surge": {"model": "2dof", "braking_decel": 5.0, "velocity_time_constant_s": 0.1},
-    "sway": {"model": "2dof", "braking_decel": 5.0, "velocity_time_constant_s": 0.1},
+    # reference_decay with mpc.horizon 10: tools/mpc_vs_tuned.py on @tune (docs/fidelity.md).
+    "surge": {
+        "model": "2dof",
+        "braking_decel": 5.0,
+        "velocity_time_constant_s": 0.1,
+        "reference_decay": 0.95,
+    },
+    "sway": {
+        "model": "2dof",
+        "braking_decel": 5.0,
+        "velocity_time_constant_s": 0.1,
+        "reference_decay": 0.95,
+    },
     "heave": {"model": "1dof", "reference_limit": 4.0, "braking_time_s": 0.5, "braking_decel": 0.5},
     "yaw": {
         "model": "1dof",
