@@ -42,7 +42,11 @@ def test_every_channel_decodes(tmp_path: Path) -> None:
                    attachments=[("config.json", "application/json", b"{}")],
                    flush_interval_s=0.005)  # fmt: skip
     _fill(rec, 200, time.monotonic_ns())
-    time.sleep(0.05)  # a few flushes: chunk indexes are spilled and restored at finish
+    # a few flushes: chunk indexes are spilled and restored at finish (waited for, not
+    # assumed: a loaded machine may give the writer thread less than 3 flushes in 50 ms)
+    deadline = time.monotonic() + 10.0
+    while rec.stats.flushes < 3 and time.monotonic() < deadline:
+        time.sleep(0.005)
     stats = rec.close()
     assert stats.messages["/platform/command"] == 200 and stats.flushes >= 3
     with open(path, "rb") as f:
