@@ -93,8 +93,10 @@ pub struct Plane {
     max_put_ns: AtomicU64,
     max_publish_delay_ns: AtomicU64,
     stop: AtomicBool,
-    /// A hexapod's runtime guard (only the publisher thread locks it).
+    /// A hexapod's runtime guard (only the thread that publishes locks it; the status reads
+    /// `actuators_held`, so a control-plane thread never holds a lock the tick waits for).
     guard: Option<Mutex<ActuatorGuard>>,
+    actuators_held: AtomicU64,
     /// The guard is holding: the fault of this run of held commands was raised.
     holding: AtomicBool,
     /// The tick thread publishes each command ([`Plane::publish_on_tick`]).
@@ -145,6 +147,7 @@ impl Plane {
             max_publish_delay_ns: AtomicU64::new(0),
             stop: AtomicBool::new(false),
             guard: None,
+            actuators_held: AtomicU64::new(0),
             holding: AtomicBool::new(false),
             on_tick: AtomicBool::new(false),
             forward: Mutex::new(None),
@@ -252,6 +255,7 @@ impl Plane {
         };
         let total = g.held();
         drop(g);
+        self.actuators_held.store(total, Ordering::Relaxed);
         match held {
             Some(why) => self.on_held(&why, total),
             None => self.holding.store(false, Ordering::Relaxed),
@@ -493,7 +497,10 @@ impl Plane {
             max_put_ns: self.max_put_ns.load(Ordering::Relaxed),
             max_publish_delay_ns: self.max_publish_delay_ns.load(Ordering::Relaxed),
             log_dropped: self.log.dropped(),
-            actuators_held: self.guard.as_ref().map(|g| lock(g).held()),
+            actuators_held: self
+                .guard
+                .as_ref()
+                .map(|_| self.actuators_held.load(Ordering::Relaxed)),
         }
     }
 }
