@@ -1,4 +1,5 @@
-//! The names of the core's enums in the JSON of the log, the status and the Python API.
+//! The names of the core's enums in the JSON of the log, the status and the Python API, and
+//! how values are written there (floats as Python's `repr`, bytes as hex).
 
 use mca_core::sample::{InputVerdict, RejectReason};
 use mca_core::supervisor::{ControlRequest, SupervisorState};
@@ -45,4 +46,20 @@ pub fn verdict_code(v: InputVerdict) -> u8 {
         InputVerdict::Rejected(RejectReason::OutOfRange) => 2,
         InputVerdict::Rejected(RejectReason::Duplicate | RejectReason::OutOfOrder) => 3,
     }
+}
+
+/// A float as Python's `repr` writes the usual values (`nan`, `inf`, `1.5`, `1000000.0`).
+pub fn float_text(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf" } else { "-inf" }.into()
+    } else {
+        format!("{v:?}")
+    }
+}
+
+/// Bytes as lower-case hex, two digits each.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }

@@ -15,7 +15,7 @@ use mca_core::kinematics::{ActuatorGuard, Actuators, HeldCommand};
 use mca_core::supervisor::{ControlRequest, TransitionCause};
 use serde_json::json;
 
-use crate::names;
+use crate::names::{self, float_text, hex};
 use crate::records::{LogQueue, LogRecord, Topic, TOPICS};
 use crate::wire::{self, CommandHeader, VehicleMotion};
 
@@ -111,21 +111,6 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 fn json_bytes(v: &serde_json::Value) -> Vec<u8> {
     v.to_string().into_bytes()
-}
-
-/// A float as Python's `repr` writes the usual values (`nan`, `inf`, `1.5`, `1000000.0`).
-fn float_text(v: f64) -> String {
-    if v.is_nan() {
-        "nan".into()
-    } else if v.is_infinite() {
-        if v > 0.0 { "inf" } else { "-inf" }.into()
-    } else {
-        format!("{v:?}")
-    }
-}
-
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 impl Plane {
