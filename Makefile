@@ -2,6 +2,20 @@
 PY ?= python3
 export PIP_DISABLE_PIP_VERSION_CHECK = 1
 
+# MCA_LEAN_DISK=1 (.ci/run sets it): a fresh machine's disk may be small, so no caches are
+# kept (pip's, cargo's incremental one) and each Rust build's output goes once its step is
+# done (release after install, clippy's after lint, the tests' after test-rust): the
+# extension is installed in python/mca_server by then, and pytest needs no target.
+ifeq ($(MCA_LEAN_DISK),1)
+export CARGO_INCREMENTAL = 0
+export PIP_NO_CACHE_DIR = 1
+DROP_RELEASE = cargo clean --release --quiet
+DROP_DEBUG = cargo clean --profile dev --quiet
+else
+DROP_RELEASE = @true
+DROP_DEBUG = @true
+endif
+
 .PHONY: help install deps demo test lint test-rust test-py test-fast test-timing fuzz bench
 
 help:  ## list the targets
@@ -9,6 +23,7 @@ help:  ## list the targets
 
 install:  ## build the Rust core (release) and install mca with its test tools
 	$(PY) -m pip install --quiet -e ".[test]"
+	$(DROP_RELEASE)
 
 deps:  ## what the tests need beyond pip and cargo (clippy, rustfmt, headless chromium)
 	bash tools/setup_test_deps.sh
@@ -23,9 +38,11 @@ lint:  ## rustfmt, clippy, ruff, mypy, stubtest
 	$(PY) -m ruff format --check python tests tools
 	$(PY) -m mypy
 	$(PY) -m mypy.stubtest mca_server._core
+	$(DROP_DEBUG)
 
 test-rust:  ## the Rust core's tests (no Python needed)
 	cargo test -p mca_core -p mca_link --locked
+	$(DROP_DEBUG)
 
 test-py:  ## the Python test suite (real Clarabel, real Zenoh, real MCAP)
 	$(PY) -m pytest -q

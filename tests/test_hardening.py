@@ -324,3 +324,20 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
     assert cli.main(["build", str(long_cfg), "-o", str(tmp_path / "t.mcat"), "--quiet"]) == 0
     assert len(started) == 1 and started[0].startswith("mca build: warning: mpc.horizon = 60")
     assert "about 4 min" in started[0] and started[0].count("\n") == 1
+
+
+def test_a_bad_zenoh_config_fails_serve_in_one_line_before_a_table_is_built(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``mca serve`` reads ``service.zenoh_config`` first: a typo there is one line naming the
+    file, with zenoh's reason but not zenoh's source location, and no table is built."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("MCA_CACHE_DIR", str(cache))
+    (tmp_path / "z.json5").write_text('{ listen: { endpoints: ["tcp/127.0.0.1:0"] ,, } }')
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(config.default_text() + '\n[service]\nzenoh_config = "z.json5"\n')
+    code, err = run_cli(capsys, "serve", "--config", str(cfg))
+    line = one_error_line(err, "serve")
+    assert code == 2 and "z.json5" in line and "is invalid" in line
+    assert ".rs:" not in line, line
+    assert not cache.exists() or not any(cache.iterdir())

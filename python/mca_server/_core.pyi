@@ -412,11 +412,13 @@ class Link:
     its tick and queues its log records; after ``start()`` a publisher thread logs the
     engine's events. ``io_priority`` > 0: SCHED_FIFO for that thread and for every thread of
     the process now but ``keep_tids`` and the caller.
-    At most ``log_capacity`` per-tick records wait for ``drain_log``; more are dropped and
-    counted (``status()["log_dropped"]``). With ``hexapod``, every command passes its runtime
-    guard (a set-point outside the strokes or speed is held at the last safe command at rest,
-    counted in ``status()["actuator_commands_held"]``, logged as a ``fault`` event and
-    latches fault) and its ``ActuatorCommand`` is put on ``<prefix>/<rig>/platform/actuators``
+    At most ``log_capacity`` per-tick records wait for ``drain_log`` or the publisher thread's
+    hand-over to ``record_to``'s writer (every 5 ms; the default holds ~8 s of a hexapod's
+    four records per tick); more are dropped and counted (``status()["log_dropped"]``). With
+    ``hexapod``, every command passes its runtime guard (a set-point outside the strokes or
+    speed is held at the last safe command at rest, counted in
+    ``status()["actuator_commands_held"]``, logged as a ``fault`` event and latches fault)
+    and its ``ActuatorCommand`` is put on ``<prefix>/<rig>/platform/actuators``
     and logged. Nothing here takes the GIL on the data path."""
 
     def __new__(
@@ -427,7 +429,7 @@ class Link:
         rig: str,
         io_priority: int = 0,
         keep_tids: Sequence[int] = ...,
-        log_capacity: int = 262144,
+        log_capacity: int = 32768,
         query_capacity: int = 64,
         hexapod: Hexapod | None = None,
     ) -> Self: ...

@@ -131,7 +131,9 @@ SUPERVISOR = {
 }
 ENGINE = {
     "tick_rate_hz": Key(1000.0, 10.0, 10000.0, "Hz", "online tick rate"),
-    "spin_us": Key(0.0, 0.0, 5000.0, "us", "busy-wait before each deadline (costs CPU)"),
+    "spin_us": Key(
+        0.0, 0.0, 5000.0, "us", "busy-wait before deadlines (CPU; off while early start armed)"
+    ),
     "realtime_priority": Key(
         50, 0, 99, "", "SCHED_FIFO of the tick (I/O threads one less), 0 = off", integer=True
     ),

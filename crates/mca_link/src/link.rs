@@ -74,7 +74,23 @@ impl std::fmt::Display for LinkError {
 impl std::error::Error for LinkError {}
 
 fn err(what: &str) -> impl FnOnce(zenoh::Error) -> LinkError + '_ {
-    move |e| LinkError(format!("{what}: {e}"))
+    move |e| LinkError(format!("{what}: {}", zenoh_reason(&e.to_string())))
+}
+
+/// A zenoh error's message on one line, without the `at <zenoh source>.rs:<line>.` that
+/// zenoh appends (where in zenoh it was raised is not the user's business).
+fn zenoh_reason(message: &str) -> String {
+    let line = message.split_whitespace().collect::<Vec<_>>().join(" ");
+    match line.rfind(" at ") {
+        Some(i) if is_source_location(&line[i + 4..]) => line[..i].to_owned(),
+        _ => line,
+    }
+}
+
+fn is_source_location(s: &str) -> bool {
+    let s = s.strip_suffix('.').unwrap_or(s);
+    s.rsplit_once(".rs:")
+        .is_some_and(|(_, n)| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -321,5 +337,29 @@ impl Link {
 impl Drop for Link {
     fn drop(&mut self) {
         self.stop();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::zenoh_reason;
+
+    #[test]
+    fn zenoh_reasons_lose_the_source_location_and_the_line_breaks() {
+        let raw =
+            "--> 1:5\n  |\n1 | { ,, }\n  = expected identifier at /x/zenoh-config/src/lib.rs:1486.";
+        assert_eq!(
+            zenoh_reason(raw),
+            "--> 1:5 | 1 | { ,, } = expected identifier"
+        );
+        assert_eq!(
+            zenoh_reason("Unicast not supported for foo protocol at a/lib.rs:183."),
+            "Unicast not supported for foo protocol"
+        );
+        // An " at " that is not a source location stays.
+        assert_eq!(
+            zenoh_reason("bind failed at port 7447"),
+            "bind failed at port 7447"
+        );
     }
 }

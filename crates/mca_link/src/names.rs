@@ -1,8 +1,10 @@
-//! The names of the core's enums in the JSON of the log, the status and the Python API, and
-//! how values are written there (floats as Python's `repr`, bytes as hex).
+//! The names of the core's enums and the fields of its events in the JSON of the log, the
+//! status and the Python API, and how values are written there (floats as Python's `repr`,
+//! bytes as hex).
 
+use mca_core::engine::EngineEvent;
 use mca_core::sample::{InputVerdict, RejectReason};
-use mca_core::supervisor::{ControlRequest, SupervisorState};
+use mca_core::supervisor::{ControlRequest, SupervisorState, TransitionCause};
 
 /// `engage`, `park`, `estop`, `reset`.
 pub fn request(req: ControlRequest) -> &'static str {
@@ -62,4 +64,89 @@ pub fn float_text(v: f64) -> String {
 /// Bytes as lower-case hex, two digits each.
 pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// One field value of an engine event ([`event_fields`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum FieldValue {
+    U64(u64),
+    F64(f64),
+    Bool(bool),
+    Text(String),
+    /// A missing value (an accepted sample's reject reason).
+    None,
+}
+
+impl From<FieldValue> for serde_json::Value {
+    fn from(v: FieldValue) -> serde_json::Value {
+        match v {
+            FieldValue::U64(x) => x.into(),
+            FieldValue::F64(x) => x.into(), // null when not finite, as JSON has no NaN
+            FieldValue::Bool(x) => x.into(),
+            FieldValue::Text(x) => x.into(),
+            FieldValue::None => serde_json::Value::Null,
+        }
+    }
+}
+
+/// An engine event as named fields: the one mapping behind the log's `/events` records and
+/// the Python `Engine.events()` dicts. `kind` is `input`, `request` or `state`.
+pub fn event_fields(event: &EngineEvent) -> Vec<(&'static str, FieldValue)> {
+    use FieldValue::{Bool, Text, F64, U64};
+    let text = |s: &str| Text(s.to_owned());
+    match *event {
+        EngineEvent::Input {
+            seq,
+            t_sender_s,
+            receive_ns,
+            tick,
+            verdict,
+        } => {
+            let reason = reject_reason(verdict);
+            vec![
+                ("kind", text("input")),
+                ("seq", U64(seq)),
+                ("t_sender_s", F64(t_sender_s)),
+                ("receive_ns", U64(receive_ns)),
+                ("tick", U64(tick)),
+                (
+                    "verdict",
+                    text(if reason.is_none() {
+                        "accepted"
+                    } else {
+                        "rejected"
+                    }),
+                ),
+                ("reason", reason.map_or(FieldValue::None, text)),
+            ]
+        }
+        EngineEvent::Request {
+            tick,
+            request: req,
+            accepted,
+        } => vec![
+            ("kind", text("request")),
+            ("tick", U64(tick)),
+            ("request", text(request(req))),
+            ("accepted", Bool(accepted)),
+        ],
+        EngineEvent::State {
+            tick,
+            from,
+            to,
+            cause,
+        } => {
+            let mut fields = vec![
+                ("kind", text("state")),
+                ("tick", U64(tick)),
+                ("from", text(state(from))),
+                ("to", text(state(to))),
+                ("reason", Text(cause.to_string())),
+            ];
+            if let TransitionCause::StaleInput { input_age_s } = cause {
+                fields.push(("input_age_ms", F64(input_age_s * 1e3)));
+            }
+            fields
+        }
+    }
 }

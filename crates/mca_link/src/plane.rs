@@ -12,7 +12,7 @@ use std::time::Duration;
 use crossbeam_queue::ArrayQueue;
 use mca_core::engine::{monotonic_ns, Engine, EngineEvent, TickRecord};
 use mca_core::kinematics::{ActuatorGuard, Actuators, HeldCommand};
-use mca_core::supervisor::{ControlRequest, TransitionCause};
+use mca_core::supervisor::ControlRequest;
 use serde_json::json;
 
 use crate::names::{self, float_text, hex};
@@ -187,6 +187,17 @@ impl Plane {
                         "bytes": payload.len()}),
             );
         }
+    }
+
+    /// A request or state event on `/events`: its fields and the time it was logged.
+    fn log_event(&self, event: &EngineEvent) {
+        let now = monotonic_ns();
+        let mut ev: serde_json::Map<String, serde_json::Value> = names::event_fields(event)
+            .into_iter()
+            .map(|(k, v)| (k.to_owned(), v.into()))
+            .collect();
+        ev.insert("time_ns".into(), now.into());
+        self.log_json(Topic::Events, now, &serde_json::Value::Object(ev));
     }
 
     fn log_json(&self, topic: Topic, log_ns: u64, v: &serde_json::Value) {
@@ -410,29 +421,9 @@ impl Plane {
                     });
                 }
                 self.verdict_ready.notify_all();
-                let now = monotonic_ns();
-                self.log_json(
-                    Topic::Events,
-                    now,
-                    &json!({"kind": "request", "tick": tick, "request": names::request(request),
-                            "accepted": accepted, "time_ns": now}),
-                );
+                self.log_event(&event);
             }
-            EngineEvent::State {
-                tick,
-                from,
-                to,
-                cause,
-            } => {
-                let now = monotonic_ns();
-                let mut ev = json!({"kind": "state", "tick": tick, "from": names::state(from),
-                                    "to": names::state(to), "reason": cause.to_string(),
-                                    "time_ns": now});
-                if let TransitionCause::StaleInput { input_age_s } = cause {
-                    ev["input_age_ms"] = json!(input_age_s * 1e3);
-                }
-                self.log_json(Topic::Events, now, &ev);
-            }
+            EngineEvent::State { .. } => self.log_event(&event),
         }
     }
 

@@ -7,7 +7,7 @@ use std::time::Duration;
 use mca_core::cueing::Cueing;
 use mca_core::engine::{Engine, EngineConfig, EngineEvent, RealtimeStatus};
 use mca_core::sample::VehicleSample;
-use mca_core::supervisor::TransitionCause;
+use mca_link::names::FieldValue;
 use numpy::PyArray2;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -257,47 +257,13 @@ impl PyEngine {
 
 fn event_dict<'py>(py: Python<'py>, event: &EngineEvent) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    match *event {
-        EngineEvent::Input {
-            seq,
-            t_sender_s,
-            receive_ns,
-            tick,
-            verdict,
-        } => {
-            let (v, reason) = names::verdict(verdict);
-            d.set_item("kind", "input")?;
-            d.set_item("seq", seq)?;
-            d.set_item("t_sender_s", t_sender_s)?;
-            d.set_item("receive_ns", receive_ns)?;
-            d.set_item("tick", tick)?;
-            d.set_item("verdict", v)?;
-            d.set_item("reason", reason)?;
-        }
-        EngineEvent::Request {
-            tick,
-            request,
-            accepted,
-        } => {
-            d.set_item("kind", "request")?;
-            d.set_item("tick", tick)?;
-            d.set_item("request", names::request_name(request))?;
-            d.set_item("accepted", accepted)?;
-        }
-        EngineEvent::State {
-            tick,
-            from,
-            to,
-            cause,
-        } => {
-            d.set_item("kind", "state")?;
-            d.set_item("tick", tick)?;
-            d.set_item("from", names::state(from))?;
-            d.set_item("to", names::state(to))?;
-            d.set_item("reason", cause.to_string())?;
-            if let TransitionCause::StaleInput { input_age_s } = cause {
-                d.set_item("input_age_ms", input_age_s * 1e3)?;
-            }
+    for (key, value) in mca_link::names::event_fields(event) {
+        match value {
+            FieldValue::U64(x) => d.set_item(key, x)?,
+            FieldValue::F64(x) => d.set_item(key, x)?,
+            FieldValue::Bool(x) => d.set_item(key, x)?,
+            FieldValue::Text(x) => d.set_item(key, x)?,
+            FieldValue::None => d.set_item(key, py.None())?,
         }
     }
     Ok(d)

@@ -38,7 +38,7 @@ pub struct PyLink {
 impl PyLink {
     #[new]
     #[pyo3(signature = (engine, zenoh_json5, prefix, rig, io_priority = 0, keep_tids = Vec::new(),
-                        log_capacity = 262_144, query_capacity = 64, hexapod = None))]
+                        log_capacity = 32_768, query_capacity = 64, hexapod = None))]
     #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         py: Python<'_>,

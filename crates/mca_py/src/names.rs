@@ -25,10 +25,6 @@ pub fn request(name: &str) -> PyResult<ControlRequest> {
     })
 }
 
-pub fn request_name(req: ControlRequest) -> &'static str {
-    req.name()
-}
-
 pub fn state(state: SupervisorState) -> &'static str {
     state.name()
 }

@@ -5,10 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mca_server import config as config_mod
 from mca_server.service.server import Server, ServerOptions, serve
 from mca_server.service.table_choice import cached_table_for
+
+if TYPE_CHECKING:
+    import zenoh
 
 HELP = "run the real-time cueing server (Zenoh in/out, MCAP log)"
 
@@ -25,11 +29,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mca_server.service.zenoh_config import listen_config
+    from mca_server.service.zenoh_config import config_path, listen_config, server_config
 
     cfg = config_mod.resolve(args.config)
+    # The zenoh config is read before a table is built: a typo there fails in a second.
+    zconf_path = config_path(cfg.service.zenoh_config, cfg.base_dir)
+    zconf: zenoh.Config | None
+    if zconf_path:
+        zconf = server_config(zconf_path)
+    else:
+        zconf = listen_config(args.listen) if args.listen else None
     table = Path(args.table) if args.table else cached_table_for(cfg)
-    zconf = listen_config(args.listen) if args.listen and not cfg.service.zenoh_config else None
     options = ServerOptions(table_path=table, log_path=Path(args.log) if args.log else None,
                             zenoh_config=zconf)  # fmt: skip
 

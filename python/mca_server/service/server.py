@@ -48,7 +48,7 @@ from mca_server.log.channels import open_mcap_log
 from mca_server.native import core_hash, native_core
 from mca_server.service.process_memory import lock_memory, tune_malloc
 from mca_server.service.table_choice import check_table_matches
-from mca_server.service.zenoh_config import server_config
+from mca_server.service.zenoh_config import config_path, server_config
 from mca_server.table.file_format import table_hash
 from mca_server.version import __version__
 from mca_server.wire.keys import CONTROL_REQUESTS, RigKeys
@@ -156,7 +156,7 @@ class Server:
         )
         zconf = self.options.zenoh_config
         if zconf is None:
-            zconf = server_config(self._zenoh_config_path())
+            zconf = server_config(config_path(self.cfg.service.zenoh_config, self.cfg.base_dir))
         prio = e.realtime_priority
         try:
             self.link = self._core.Link(
@@ -201,13 +201,6 @@ class Server:
                 "engine.realtime_priority = 0)")  # fmt: skip
         print(f"mca serve: {line}", file=sys.stderr, flush=True)
         return line
-
-    def _zenoh_config_path(self) -> Path | None:
-        name = self.cfg.service.zenoh_config
-        if not name:
-            return None
-        p = Path(name)
-        return p if p.is_absolute() else Path(self.cfg.base_dir) / p
 
     def stop(self) -> None:
         """Stop inputs, stop the engine, publish and log the rest, finish the log."""

@@ -15,6 +15,7 @@ full queue waits instead of dropping) at ``Priority.REAL_TIME``.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import zenoh
@@ -32,6 +33,23 @@ _TUNING: dict[str, object] = {
 }
 
 
+# zenoh's errors end with where in zenoh's source they were raised: not the user's business.
+_SOURCE_SUFFIX = re.compile(r"\s+at \S+\.rs:\d+\.?$")
+
+
+def zenoh_reason(exc: BaseException) -> str:
+    """A zenoh error's message on one line, without zenoh's source location."""
+    return _SOURCE_SUFFIX.sub("", " ".join(str(exc).split()))
+
+
+def config_path(name: str, base_dir: str | Path) -> Path | None:
+    """``service.zenoh_config`` as a path (relative ones from the config file's folder)."""
+    if not name:
+        return None
+    p = Path(name)
+    return p if p.is_absolute() else Path(base_dir) / p
+
+
 def _load(path: str | Path) -> zenoh.Config:
     p = Path(path)
     if not p.is_file():
@@ -39,7 +57,7 @@ def _load(path: str | Path) -> zenoh.Config:
     try:
         return zenoh.Config.from_file(str(p))
     except Exception as exc:  # zenoh.ZError: bad JSON5 or unknown key
-        raise ConfigError(f"zenoh config '{p}' is invalid: {exc}") from None
+        raise ConfigError(f"zenoh config '{p}' is invalid: {zenoh_reason(exc)}") from None
 
 
 def _tune(conf: zenoh.Config, user_set: bool) -> zenoh.Config:

@@ -72,7 +72,9 @@ pub const DEFAULT_EARLY_START_NS: u64 = 200_000;
 pub struct EngineConfig {
     /// Tick rate (Hz); the period is rounded to whole nanoseconds.
     pub tick_rate_hz: f64,
-    /// Busy-wait this long before each deadline instead of sleeping (µs).
+    /// Busy-wait this long before each deadline instead of sleeping (µs). Not while the
+    /// early start is armed (an input in the last ticks): the tick then parks until a push
+    /// or its deadline, and a spin would burn the core the sender needs.
     pub spin_us: f64,
     /// SCHED_FIFO priority of the tick thread (1..=99); 0 = normal scheduling.
     pub realtime_priority: i32,
