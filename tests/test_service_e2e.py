@@ -151,13 +151,16 @@ def test_drive_input_loss_parks_within_limits(tmp_path: Path, table: Path, slack
     rep = replay(log)
     assert rep["lost_samples"] == 0 and rep["command_seq_gaps"] == 0
     assert rep["limit_violations"] == 0 and rep["commands_finite"]
-    assert rep["latency_samples"] == rep["accepted_samples"] > 3000
+    # a latency per sample applied at a published tick (at rest the stream is a heartbeat)
+    assert rep["accepted_samples"] >= rep["latency_samples"] > 3000
     from mca_server.log.replay import decode
 
     d = decode(log)
     acc = d.inputs[d.inputs["verdict"] == 0]
     last_rx = int(acc["receive_ns"].max())
     ticks = d.ticks[np.argsort(d.ticks["tick"])]
+    moving = ticks[np.isin(ticks["state"], (1, 2, 3))]  # engaging, running, parking
+    assert np.all(moving["publish_ns"] > 0), "a command of a moving platform was not published"
     parking = ticks[(ticks["state"] == 3) & (ticks["start_ns"] > last_rx)]
     idle_after = ticks[(ticks["state"] == 0) & (ticks["start_ns"] > last_rx)]
     stale_ms = (int(parking["start_ns"][0]) - last_rx) / 1e6

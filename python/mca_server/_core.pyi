@@ -419,7 +419,10 @@ class Link:
     speed is held at the last safe command at rest, counted in
     ``status()["actuator_commands_held"]``, logged as a ``fault`` event and latches fault)
     and its ``ActuatorCommand`` is put on ``<prefix>/<rig>/platform/actuators``
-    and logged. Nothing here takes the GIL on the data path."""
+    and logged. At rest (idle or fault, the command unchanged but for ``t``) commands are a
+    heartbeat of ``rest_command_rate_hz`` (InputError unless > 0; at or above the tick rate:
+    every tick); the ticks between are logged with ``publish_ns`` 0 and counted in
+    ``status()["commands_skipped_at_rest"]``. Nothing here takes the GIL on the data path."""
 
     def __new__(
         cls,
@@ -432,6 +435,7 @@ class Link:
         log_capacity: int = 32768,
         query_capacity: int = 64,
         hexapod: Hexapod | None = None,
+        rest_command_rate_hz: float = 100.0,
     ) -> Self: ...
     def start(self) -> None:
         """Start the publisher thread and declare the liveliness token ``<prefix>/<rig>/alive``."""
@@ -458,6 +462,7 @@ class Link:
         """Log records waiting for ``drain_log``."""
     def status(self) -> dict[str, Any]:
         """``rejected_malformed``, ``dropped_queue_full``, ``commands_published``,
+        ``commands_skipped_at_rest``,
         ``put_errors``, ``max_put_us``, ``max_publish_delay_us`` (tick end → put returned),
         ``log_dropped`` (topic → count), ``log_pending``, ``queries_refused``,
         ``io_priority``, ``io_threads_raised``, ``io_threads_refused``, ``io_refused_errno``;

@@ -136,6 +136,7 @@ class Service:
     rig: str
     zenoh_config: str
     status_rate_hz: float
+    rest_command_rate_hz: float
     log_dir: str
     flush_interval_s: float
 

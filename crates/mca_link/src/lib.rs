@@ -21,7 +21,9 @@ pub mod names;
 pub mod plane;
 pub mod queries;
 pub mod records;
+pub mod rest;
 pub mod rt;
+pub mod status;
 pub mod wire;
 
 pub use link::{Link, LinkConfig, LinkError};

@@ -59,6 +59,9 @@ pub struct LinkConfig {
     pub query_capacity: usize,
     /// A hexapod's runtime guard: commands pass it, actuator set-points are published.
     pub guard: Option<ActuatorGuard>,
+    /// Commands per second at rest (idle or fault, unchanged): a heartbeat
+    /// ([`crate::rest::RestHeartbeat`]); at or above the tick rate, every tick's.
+    pub rest_command_rate_hz: f64,
 }
 
 /// An error of the session or of a declaration, with zenoh's text.
@@ -126,6 +129,13 @@ pub struct Link {
 impl Link {
     /// Open the session and declare everything; inputs flow into `engine` from here on.
     pub fn open(engine: Arc<Engine>, cfg: &LinkConfig) -> Result<Link, LinkError> {
+        let rest_hz = cfg.rest_command_rate_hz;
+        if !(rest_hz.is_finite() && rest_hz > 0.0) {
+            return Err(LinkError(format!(
+                "the rest command rate must be a number > 0 Hz, got {rest_hz}"
+            )));
+        }
+        let rest_period_ticks = (engine.config().tick_rate_hz / rest_hz).round().max(1.0) as u64;
         let zconf = zenoh::Config::from_json5(&cfg.zenoh_json5)
             .map_err(err("the zenoh config is invalid"))?;
         let session = zenoh::open(zconf)
@@ -133,7 +143,8 @@ impl Link {
             .map_err(err("cannot open the zenoh session"))?;
         let keys = RigKeys::new(&cfg.prefix, &cfg.rig);
         let capacity = engine.config().queue_capacity;
-        let mut plane = Plane::new(engine, capacity, cfg.log_capacity);
+        let mut plane =
+            Plane::new(engine, capacity, cfg.log_capacity).with_rest_period(rest_period_ticks);
         let hot = |key: &str| {
             session
                 .declare_publisher(key.to_owned())

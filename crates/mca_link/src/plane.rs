@@ -16,7 +16,9 @@ use mca_core::supervisor::ControlRequest;
 use serde_json::json;
 
 use crate::names::{self, float_text, hex};
-use crate::records::{LogQueue, LogRecord, Topic, TOPICS};
+use crate::records::{LogQueue, LogRecord, Topic};
+use crate::rest::RestHeartbeat;
+pub use crate::status::PlaneCounts;
 use crate::wire::{self, CommandHeader, VehicleMotion};
 
 /// Most bytes of a malformed payload kept in its log record (hex).
@@ -55,26 +57,6 @@ pub struct Verdict {
     pub tick: u64,
 }
 
-/// Counters of the data plane (status).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct PlaneCounts {
-    /// Payloads that were not a valid VehicleMotion.
-    pub malformed: u64,
-    /// Valid samples the engine's input queue could not take.
-    pub queue_full: u64,
-    pub commands_published: u64,
-    /// Puts zenoh refused (the command was still logged).
-    pub put_errors: u64,
-    /// Longest `put` of a command (ns).
-    pub max_put_ns: u64,
-    /// Longest wait from a tick's end to its command's publication (ns).
-    pub max_publish_delay_ns: u64,
-    /// Log records dropped because the recorder fell behind, per topic (records::TOPICS).
-    pub log_dropped: [u64; TOPICS.len()],
-    /// A hexapod's commands the runtime guard held safe (None: no hexapod).
-    pub actuators_held: Option<u64>,
-}
-
 /// State shared by the subscriber callback, the publisher thread and the control plane.
 pub struct Plane {
     engine: Arc<Engine>,
@@ -99,6 +81,9 @@ pub struct Plane {
     actuators_held: AtomicU64,
     /// The guard is holding: the fault of this run of held commands was raised.
     holding: AtomicBool,
+    /// Which commands at rest are published (only the thread that publishes locks it).
+    rest: Mutex<RestHeartbeat>,
+    rest_skipped: AtomicU64,
     /// The tick thread publishes each command ([`Plane::publish_on_tick`]).
     on_tick: AtomicBool,
     /// A log writer that takes the records from the publisher thread ([`Plane::forward_log`]).
@@ -134,6 +119,8 @@ impl Plane {
             guard: None,
             actuators_held: AtomicU64::new(0),
             holding: AtomicBool::new(false),
+            rest: Mutex::new(RestHeartbeat::new(1)),
+            rest_skipped: AtomicU64::new(0),
             on_tick: AtomicBool::new(false),
             forward: Mutex::new(None),
         }
@@ -143,6 +130,12 @@ impl Plane {
     /// actuator set-points are published and logged beside it.
     pub fn with_guard(mut self, guard: ActuatorGuard) -> Plane {
         self.guard = Some(Mutex::new(guard));
+        self
+    }
+
+    /// At rest (idle or fault, the command unchanged) publish one command in `period_ticks`.
+    pub fn with_rest_period(self, period_ticks: u64) -> Plane {
+        *lock(&self.rest) = RestHeartbeat::new(period_ticks);
         self
     }
 
@@ -308,6 +301,11 @@ impl Plane {
 
     fn publish(&self, rec: &TickRecord, put: &mut dyn FnMut(Outlet, &[u8]) -> bool) {
         let (row, actuators) = self.guarded(rec);
+        if !lock(&self.rest).admit(rec.info.state, rec.info.tick, &row) {
+            self.rest_skipped.fetch_add(1, Ordering::Relaxed);
+            self.log_tick(rec, 0);
+            return;
+        }
         let seq = self.commands.fetch_add(1, Ordering::Relaxed) + 1;
         let stamp_ns = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -349,6 +347,11 @@ impl Plane {
             publish_ns,
             data: bytes.to_vec(),
         });
+        self.log_tick(rec, publish_ns);
+    }
+
+    /// The tick's timing record; `publish_ns` 0: its command was not published (at rest).
+    fn log_tick(&self, rec: &TickRecord, publish_ns: u64) {
         self.log.push(LogRecord {
             topic: Topic::Tick,
             log_ns: rec.timing.start_ns,
@@ -469,6 +472,7 @@ impl Plane {
             malformed: self.malformed.load(Ordering::Relaxed),
             queue_full: self.queue_full.load(Ordering::Relaxed),
             commands_published: self.commands.load(Ordering::Relaxed),
+            commands_skipped_at_rest: self.rest_skipped.load(Ordering::Relaxed),
             put_errors: self.put_errors.load(Ordering::Relaxed),
             max_put_ns: self.max_put_ns.load(Ordering::Relaxed),
             max_publish_delay_ns: self.max_publish_delay_ns.load(Ordering::Relaxed),

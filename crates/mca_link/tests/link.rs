@@ -46,6 +46,7 @@ fn link(endpoint: &str, query_capacity: usize) -> Link {
         log_capacity: 1 << 16,
         query_capacity,
         guard: None,
+        rest_command_rate_hz: 100.0,
     };
     Link::open(engine(), &cfg).expect("link opens")
 }
@@ -143,6 +144,18 @@ fn inputs_in_commands_out_and_control_through_the_inbox() {
         .map(|c| u64::from_le_bytes(c[36..44].try_into().expect("8 bytes")))
         .max();
     assert_eq!(last_input, Some(200), "the last sample was used");
+    // idle before the engage: at rest, a heartbeat of one command in 10 ticks (100 Hz)
+    let idle_ticks: Vec<u64> = cmds
+        .iter()
+        .filter(|c| c[5] == 0)
+        .map(|c| u64::from_le_bytes(c[20..28].try_into().expect("8 bytes")))
+        .collect();
+    assert!(idle_ticks.len() >= 2, "{idle_ticks:?}");
+    assert!(
+        idle_ticks.windows(2).all(|w| w[1] - w[0] == 10),
+        "{idle_ticks:?}"
+    );
+    assert!(link.plane().counts().commands_skipped_at_rest >= 9 * idle_ticks.len() as u64);
 }
 
 #[test]

@@ -38,7 +38,8 @@ pub struct PyLink {
 impl PyLink {
     #[new]
     #[pyo3(signature = (engine, zenoh_json5, prefix, rig, io_priority = 0, keep_tids = Vec::new(),
-                        log_capacity = 32_768, query_capacity = 64, hexapod = None))]
+                        log_capacity = 32_768, query_capacity = 64, hexapod = None,
+                        rest_command_rate_hz = 100.0))]
     #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         py: Python<'_>,
@@ -51,10 +52,16 @@ impl PyLink {
         log_capacity: usize,
         query_capacity: usize,
         hexapod: Option<PyRef<'_, PyHexapod>>,
+        rest_command_rate_hz: f64,
     ) -> PyResult<Self> {
         if !(0..=99).contains(&io_priority) {
             return Err(input(format!(
                 "io_priority must be in 0..=99, got {io_priority}"
+            )));
+        }
+        if !(rest_command_rate_hz.is_finite() && rest_command_rate_hz > 0.0) {
+            return Err(input(format!(
+                "rest_command_rate_hz must be a number > 0, got {rest_command_rate_hz}"
             )));
         }
         let cfg = LinkConfig {
@@ -66,6 +73,7 @@ impl PyLink {
             log_capacity,
             query_capacity,
             guard: hexapod.map(|h| h.guard()),
+            rest_command_rate_hz,
         };
         let shared = engine.shared();
         let link = py
@@ -166,6 +174,7 @@ impl PyLink {
         d.set_item("rejected_malformed", c.malformed)?;
         d.set_item("dropped_queue_full", c.queue_full)?;
         d.set_item("commands_published", c.commands_published)?;
+        d.set_item("commands_skipped_at_rest", c.commands_skipped_at_rest)?;
         d.set_item("put_errors", c.put_errors)?;
         d.set_item("max_put_us", c.max_put_ns as f64 / 1e3)?;
         d.set_item("max_publish_delay_us", c.max_publish_delay_ns as f64 / 1e3)?;

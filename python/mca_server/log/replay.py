@@ -168,6 +168,8 @@ def audit(d: Decoded) -> dict[str, Any]:
     pos = np.searchsorted(tick_ids, acc["applied_tick"].astype(np.int64))
     found = (pos < len(tick_ids)) & (tick_ids[np.minimum(pos, len(tick_ids) - 1)] ==
                                      acc["applied_tick"].astype(np.int64))  # fmt: skip
+    # a tick at rest between two heartbeats published nothing (publish_ns 0)
+    found &= ticks["publish_ns"][np.minimum(pos, len(tick_ids) - 1)] > 0
     lat_ns = ticks["publish_ns"][pos[found]] - acc["receive_ns"][found]
     start = ticks["start_ns"].astype(np.int64)
     contiguous = np.diff(tick_ids) == 1
@@ -319,14 +321,23 @@ def determinism(d: Decoded, table_path: Path, rate_hz: float) -> dict[str, Any]:
 
 def recue(d: Decoded, table_path: Path, rate_hz: float) -> dict[str, Any]:
     """Re-cue the logged drive with another table; compare tracking with the logged run."""
-    logged = d.commands[np.argsort(d.commands["tick"], kind="stable")]["row"]
+    cmds = d.commands[np.argsort(d.commands["tick"], kind="stable")]
     again = rerun(d, table_path, rate_hz)
-    n = min(len(again), len(logged))
+    first = int(d.ticks["tick"].min()) if len(d.ticks) else 0
+    # per tick, the command the platform had: the last one published at or before it (at
+    # rest the stream is a heartbeat, and the platform holds the last command between two)
+    k = np.searchsorted(cmds["tick"].astype(np.int64), first + np.arange(len(again)), "right") - 1
+    had = k >= 0
+    logged, again = cmds["row"][k[had]], again[had]
+    ticks = first + np.flatnonzero(had)
+    n = len(ticks)
     # vehicle reference per tick: the latest accepted input at or before each tick
     acc = d.inputs[d.inputs["verdict"] == 0]
-    ticks = np.arange(n)
     j = np.searchsorted(acc["applied_tick"].astype(np.int64), ticks, side="right") - 1
-    ref = np.where(j[:, None] >= 0, acc["specific_force"][np.maximum(j, 0)], np.nan)
+    if len(acc):
+        ref = np.where(j[:, None] >= 0, acc["specific_force"][np.maximum(j, 0)], np.nan)
+    else:  # no input was accepted: nothing to track
+        ref = np.full((n, 3), np.nan)
     cols = [protocol.COMMAND_COLUMNS.index(c) for c in ("fx", "fy")]
     mask = np.all(np.isfinite(ref[:, :2]), axis=1)
 

@@ -227,6 +227,7 @@ def _plot(
     ticks = d.ticks[order]
     pos = np.searchsorted(ticks["tick"], acc["applied_tick"])
     ok = pos < len(ticks)
+    ok[ok] &= ticks["publish_ns"][pos[ok]] > 0  # 0: at rest, not published
     lat = (ticks["publish_ns"][pos[ok]] - acc["receive_ns"][ok]) / 1e3
     a.hist(lat, bins=80, color="C0")
     a.set(xlabel="µs", ylabel="samples", title="input → command latency (from the MCAP)")

@@ -164,6 +164,7 @@ class Server:
                 io_priority=max(1, prio - 1) if prio > 0 else 0,
                 keep_tids=[threading.get_native_id(), self.recorder.native_id or 0],
                 hexapod=hexapod.build(self.cfg),  # its runtime guard and actuator stream
+                rest_command_rate_hz=self.cfg.service.rest_command_rate_hz,
             )  # fmt: skip
         except McaError as exc:  # endpoint busy, bad TLS files...
             self.recorder.close()

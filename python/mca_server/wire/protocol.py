@@ -104,7 +104,7 @@ int64 deadline_ns            # CLOCK_MONOTONIC
 int64 start_ns
 int64 end_ns
 int64 input_receive_ns
-int64 publish_ns             # CLOCK_MONOTONIC just after the command was published
+int64 publish_ns             # CLOCK_MONOTONIC after the command's put; 0: none (at rest)
 float64 lateness_us
 float64 compute_us
 int32[4] region              # per cueing axis, -1 = none

@@ -1,0 +1,91 @@
+//! The command stream at rest: while the supervisor is idle or latched in fault and the
+//! command does not change, a platform gains nothing from a command every tick, and each
+//! put costs the server's and the platform's CPU. Such commands are published as a
+//! heartbeat, every `period_ticks`; any change (the state, any column but `t`) is published
+//! at once, and every command of the other states is published.
+
+use mca_core::supervisor::SupervisorState;
+
+/// Decides, tick by tick, which commands at rest are published (one thread at a time).
+#[derive(Clone, Debug)]
+pub struct RestHeartbeat {
+    period_ticks: u64,
+    /// The last published command: its state, its columns after `t`, its tick.
+    last: Option<(SupervisorState, [u64; 18], u64)>,
+}
+
+impl RestHeartbeat {
+    /// A heartbeat of one command in `period_ticks` at rest (1 = every command).
+    pub fn new(period_ticks: u64) -> RestHeartbeat {
+        RestHeartbeat {
+            period_ticks: period_ticks.max(1),
+            last: None,
+        }
+    }
+
+    /// True when the command of tick `tick` is to be published (and is then the last one).
+    pub fn admit(&mut self, state: SupervisorState, tick: u64, row: &[f64; 19]) -> bool {
+        let mut cols = [0u64; 18];
+        for (c, v) in cols.iter_mut().zip(&row[1..]) {
+            *c = v.to_bits(); // bit-equal: a NaN or a -0.0 is a change like any other
+        }
+        let at_rest = matches!(state, SupervisorState::Idle | SupervisorState::Fault);
+        let publish = match self.last {
+            Some((s, c, t)) if at_rest && s == state && c == cols => {
+                tick.wrapping_sub(t) >= self.period_ticks
+            }
+            _ => true,
+        };
+        if publish {
+            self.last = Some((state, cols, tick));
+        }
+        publish
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use SupervisorState::{Engaging, Fault, Idle, Running};
+
+    fn row(t: f64, x: f64) -> [f64; 19] {
+        let mut r = [0.0; 19];
+        r[0] = t;
+        r[1] = x;
+        r
+    }
+
+    #[test]
+    fn an_unchanged_command_at_rest_is_a_heartbeat() {
+        let mut h = RestHeartbeat::new(10);
+        let sent: Vec<u64> = (0..35)
+            .filter(|&k| h.admit(Idle, k, &row(k as f64 * 1e-3, 0.0)))
+            .collect();
+        assert_eq!(sent, [0, 10, 20, 30]); // `t` alone is no change
+    }
+
+    #[test]
+    fn a_change_or_a_moving_state_is_published_at_once() {
+        let mut h = RestHeartbeat::new(10);
+        assert!(h.admit(Idle, 0, &row(0.0, 0.0)));
+        assert!(!h.admit(Idle, 1, &row(0.001, 0.0)));
+        assert!(h.admit(Idle, 2, &row(0.002, 0.5))); // a column changed
+        assert!(h.admit(Engaging, 3, &row(0.003, 0.5))); // the state changed
+        for k in 4..30 {
+            assert!(
+                h.admit(Running, k, &row(0.0, 0.5)),
+                "running: every command"
+            );
+        }
+        assert!(h.admit(Fault, 30, &row(0.0, 0.5)));
+        assert!(!h.admit(Fault, 31, &row(0.0, 0.5)));
+        assert!(h.admit(Fault, 32, &row(0.0, -0.0)), "a sign is a change");
+        assert!(h.admit(Fault, 33, &row(0.0, f64::NAN)));
+    }
+
+    #[test]
+    fn a_period_of_one_publishes_every_command() {
+        let mut h = RestHeartbeat::new(0);
+        assert!((0..20).all(|k| h.admit(Idle, k, &row(0.0, 0.0))));
+    }
+}
