@@ -40,7 +40,7 @@ def test_idle_is_a_heartbeat_and_an_engage_goes_out_at_once(tmp_path: Path) -> N
         time.sleep(0.6)
         ok, reply = control(sess, f"mca/{rig}/control", "engage")
         assert ok, reply
-        time.sleep(0.3)
+        time.sleep(0.6)  # engaging, then (no input comes) the stale-input park, then idle
     finally:
         stop(collector)
         sess.close()  # type: ignore[no-untyped-call]
@@ -52,6 +52,9 @@ def test_idle_is_a_heartbeat_and_an_engage_goes_out_at_once(tmp_path: Path) -> N
     idle = tick[(cmds["state"] == IDLE) & (tick < engaging[0])]
     assert len(idle) >= 3, idle
     assert np.all(np.diff(idle) == 20), idle  # 1 kHz / 50 Hz, counted in ticks, not time
+    moved = tick[cmds["state"] != IDLE]
+    after = tick[(cmds["state"] == IDLE) & (tick > moved[-1])]
+    assert len(after) >= 3 and np.all(np.diff(after) == 20), after  # at rest again
     assert len(engaging) >= 50 and np.all(np.diff(engaging) == 1)  # every tick once moving
     assert np.all(np.diff(cmds["seq"].astype(np.int64)) == 1)  # seq counts what was put
 

@@ -1,7 +1,7 @@
 """The outside view of the server on this machine: ``mca probe`` runs against one ``mca serve``.
 
     python tools/probe_bench.py [--runs 3] [--drive double_lane_change] [--out out/probe]
-                                [--engine early_start_us=0]
+                                [--engine early_start_us=0] [--service KEY=VALUE]
 
 Starts ``mca serve`` (default config as a new user runs it, its cached table) on a free
 loopback port, then runs ``mca probe --json --log`` as a process of its own, ``--runs``
@@ -62,6 +62,7 @@ def main() -> int:
     ap.add_argument("--drive", default="double_lane_change")
     ap.add_argument("--conditions", default="quiet,busy,100hz")
     ap.add_argument("--out", default="out/probe")
+    ap.add_argument("--idle-s", type=float, default=2.0, help="the probe's idle window, s")
     ap.add_argument("--server-python", help="interpreter of the server (default: this one)")
     ap.add_argument(
         "--engine",
@@ -70,13 +71,21 @@ def main() -> int:
         metavar="KEY=VALUE",
         help="an [engine] key of the server's config, e.g. early_start_us=0 (repeatable)",
     )
+    ap.add_argument(
+        "--service",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a [service] key, e.g. rest_command_rate_hz=1000 (every tick at rest; repeatable)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rig = f"bench{os.getpid()}"
     cfg_path = out / "bench.toml"
-    engine = "".join(f"{kv.split('=', 1)[0]} = {kv.split('=', 1)[1]}\n" for kv in args.engine)
-    text = config.default_text() + f'\n[service]\nrig = "{rig}"\n'
+    engine, service = ("".join(f"{k} = {v}\n" for k, v in (kv.split("=", 1) for kv in kvs))
+                       for kvs in (args.engine, args.service))  # fmt: skip
+    text = config.default_text() + f'\n[service]\nrig = "{rig}"\n{service}'
     cfg_path.write_text(text + (f"\n[engine]\n{engine}" if engine else ""))
     cfg = config.load(cfg_path)
     # another interpreter's server picks its own cached table (its defaults may differ)
@@ -110,6 +119,7 @@ def main() -> int:
                 try:
                     rate_hz = 100.0 if cond == "100hz" else 1000.0
                     extra = ["--pause-ms", "40"] if cond == "pause40" else []
+                    extra += ["--idle-s", f"{args.idle_s:g}"]
                     s = _probe(ep, log, args.drive, rate_hz, cfg_path, server.pid, extra)
                 finally:
                     if busy is not None:

@@ -1,17 +1,24 @@
 //! The command stream at rest: while the supervisor is idle or latched in fault and the
 //! command does not change, a platform gains nothing from a command every tick, and each
 //! put costs the server's and the platform's CPU. Such commands are published as a
-//! heartbeat, every `period_ticks`; any change (the state, any column but `t`) is published
-//! at once, and every command of the other states is published.
+//! heartbeat, every `period_ticks`; any change (the state, any column but `t` by more than
+//! [`REST_TOLERANCE`] from the last published command) is published at once, and every
+//! command of the other states is published.
 
 use mca_core::supervisor::SupervisorState;
+
+/// The largest difference of a column (SI units: m, m/s, rad...) that is no change. After a
+/// park the velocities decay towards zero without ever reaching it (1e-100 m/s and less):
+/// far below what any actuator resolves, and compared with the last *published* command, so
+/// the platform's held command never drifts further than this from the server's.
+pub const REST_TOLERANCE: f64 = 1e-9;
 
 /// Decides, tick by tick, which commands at rest are published (one thread at a time).
 #[derive(Clone, Debug)]
 pub struct RestHeartbeat {
     period_ticks: u64,
     /// The last published command: its state, its columns after `t`, its tick.
-    last: Option<(SupervisorState, [u64; 18], u64)>,
+    last: Option<(SupervisorState, [f64; 18], u64)>,
 }
 
 impl RestHeartbeat {
@@ -25,14 +32,12 @@ impl RestHeartbeat {
 
     /// True when the command of tick `tick` is to be published (and is then the last one).
     pub fn admit(&mut self, state: SupervisorState, tick: u64, row: &[f64; 19]) -> bool {
-        let mut cols = [0u64; 18];
-        for (c, v) in cols.iter_mut().zip(&row[1..]) {
-            *c = v.to_bits(); // bit-equal: a NaN or a -0.0 is a change like any other
-        }
+        let mut cols = [0.0; 18];
+        cols.copy_from_slice(&row[1..]);
         let at_rest = matches!(state, SupervisorState::Idle | SupervisorState::Fault);
-        let publish = match self.last {
-            Some((s, c, t)) if at_rest && s == state && c == cols => {
-                tick.wrapping_sub(t) >= self.period_ticks
+        let publish = match &self.last {
+            Some((s, c, t)) if at_rest && *s == state && same(c, &cols) => {
+                tick.wrapping_sub(*t) >= self.period_ticks
             }
             _ => true,
         };
@@ -41,6 +46,13 @@ impl RestHeartbeat {
         }
         publish
     }
+}
+
+/// Every column within [`REST_TOLERANCE`] (a NaN is the same only as the same NaN).
+fn same(a: &[f64; 18], b: &[f64; 18]) -> bool {
+    a.iter()
+        .zip(b)
+        .all(|(x, y)| (x - y).abs() <= REST_TOLERANCE || x.to_bits() == y.to_bits())
 }
 
 #[cfg(test)]
@@ -79,8 +91,21 @@ mod tests {
         }
         assert!(h.admit(Fault, 30, &row(0.0, 0.5)));
         assert!(!h.admit(Fault, 31, &row(0.0, 0.5)));
-        assert!(h.admit(Fault, 32, &row(0.0, -0.0)), "a sign is a change");
-        assert!(h.admit(Fault, 33, &row(0.0, f64::NAN)));
+        assert!(h.admit(Fault, 32, &row(0.0, f64::NAN)));
+        assert!(!h.admit(Fault, 33, &row(0.0, f64::NAN)));
+        assert!(h.admit(Fault, 34, &row(0.0, 0.0)));
+    }
+
+    #[test]
+    fn a_decay_below_the_tolerance_is_no_change_and_cannot_drift_past_it() {
+        let mut h = RestHeartbeat::new(1000);
+        assert!(h.admit(Idle, 0, &row(0.0, 1e-113)));
+        assert!(!h.admit(Idle, 1, &row(0.0, -0.0)));
+        // creeping by 0.3 tolerance per tick: published each time it adds up to more
+        let sent: Vec<u64> = (2..15)
+            .filter(|&k| h.admit(Idle, k, &row(0.0, k as f64 * 0.3 * REST_TOLERANCE)))
+            .collect();
+        assert_eq!(sent, [4, 8, 12]);
     }
 
     #[test]
