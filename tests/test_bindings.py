@@ -270,15 +270,8 @@ def test_rejected_sample_is_counted_and_held(tmp_path: Path) -> None:
 def test_constants_and_clock() -> None:
     header = "t,x,y,z,roll,pitch,yaw,vx,vy,vz,ax,ay,az,roll_rate,pitch_rate,yaw_rate,fx,fy,fz"
     assert tuple(header.split(",")) == _core.COMMAND_COLUMNS
-    assert _core.TICK_COLUMNS[:7] == (
-        "tick",
-        "t_s",
-        "deadline_ns",
-        "start_ns",
-        "end_ns",
-        "lateness_us",
-        "compute_us",
-    )
+    first = "tick t_s deadline_ns start_ns end_ns lateness_us compute_us"
+    assert _core.TICK_COLUMNS[:7] == tuple(first.split())
     import time
 
     a = time.monotonic_ns()

@@ -12,39 +12,30 @@ from pathlib import Path
 
 import numpy as np
 
+import service_helpers as svc
 from mca_server.log import replay
 from mca_server.wire import protocol
-from service_helpers import (
-    client,
-    control,
-    free_port,
-    service_table,
-    start_collector,
-    start_server,
-    stop,
-    write_config,
-)
 
 IDLE, ENGAGING = 0, 1
 
 
 def test_idle_is_a_heartbeat_and_an_engage_goes_out_at_once(tmp_path: Path) -> None:
-    port, rig = free_port(), f"rest{os.getpid()}"
+    port, rig = svc.free_port(), f"rest{os.getpid()}"
     ep = f"tcp/127.0.0.1:{port}"
-    cfg = write_config(tmp_path, rig, service={"rest_command_rate_hz": 50.0})
+    cfg = svc.write_config(tmp_path, rig, service={"rest_command_rate_hz": 50.0})
     log = tmp_path / "rest.mcap"
-    server, _ = start_server(cfg, service_table(), log, ep, tmp_path)
-    collector = start_collector(ep, rig, tmp_path / "commands.bin")
-    sess = client(ep)
+    server, _ = svc.start_server(cfg, svc.service_table(), log, ep, tmp_path)
+    collector = svc.start_collector(ep, rig, tmp_path / "commands.bin")
+    sess = svc.client(ep)
     try:
         time.sleep(0.6)
-        ok, reply = control(sess, f"mca/{rig}/control", "engage")
+        ok, reply = svc.control(sess, f"mca/{rig}/control", "engage")
         assert ok, reply
         time.sleep(0.6)  # engaging, then (no input comes) the stale-input park, then idle
     finally:
-        stop(collector)
+        svc.stop(collector)
         sess.close()  # type: ignore[no-untyped-call]
-        assert stop(server) == 0
+        assert svc.stop(server) == 0
     cmds = protocol.platform_command_array((tmp_path / "commands.bin").read_bytes())
     tick = cmds["tick"].astype(np.int64)
     engaging = tick[cmds["state"] == ENGAGING]
@@ -69,5 +60,5 @@ def test_idle_is_a_heartbeat_and_an_engage_goes_out_at_once(tmp_path: Path) -> N
     assert status and 0 < status[-1] <= skipped
     # the audits read such a log: the re-run matches every published command, and the
     # re-cue compares every tick with the command the platform held at it
-    assert replay.determinism(d, service_table(), 1000.0)["deterministic"] is True
-    assert replay.recue(d, service_table(), 1000.0)["ticks"] == len(ticks)
+    assert replay.determinism(d, svc.service_table(), 1000.0)["deterministic"] is True
+    assert replay.recue(d, svc.service_table(), 1000.0)["ticks"] == len(ticks)
