@@ -155,7 +155,9 @@ fn inputs_in_commands_out_and_control_through_the_inbox() {
         idle_ticks.windows(2).all(|w| w[1] - w[0] == 10),
         "{idle_ticks:?}"
     );
-    assert!(link.plane().counts().commands_skipped_at_rest >= 9 * idle_ticks.len() as u64);
+    // nine ticks skipped between two heartbeats the subscriber saw
+    let skipped = link.plane().counts().commands_skipped_at_rest;
+    assert!(skipped >= 9 * (idle_ticks.len() as u64 - 1), "{skipped}");
 }
 
 #[test]
