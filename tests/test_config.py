@@ -45,8 +45,10 @@ def test_default_config_has_the_seed_settings() -> None:
     cfg = config.default()
     # the seed's N = 5 grown to 10 with a decaying reference predictor (docs/fidelity.md)
     assert (cfg.mpc.horizon, cfg.mpc.control_horizon) == (10, 2)
-    assert cfg.cueing["sway"].reference_decay == cfg.cueing["surge"].reference_decay == 0.95
-    assert cfg.cueing["heave"].reference_decay == cfg.cueing["yaw"].reference_decay == 1.0
+    assert cfg.cueing["sway"].reference_decay == 0.97  # surge keeps the seed's constant one
+    assert cfg.cueing["surge"].reference_decay == cfg.cueing["heave"].reference_decay == 1.0
+    assert cfg.cueing["yaw"].reference_decay == 1.0
+    assert (cfg.cueing["surge"].braking_time_s, cfg.cueing["sway"].braking_time_s) == (1.5, 0.3)
     assert (cfg.mpc.c_v, cfg.mpc.c_u, cfg.mpc.sample_time_s) == (1.0, 0.45, 0.1)
     assert cfg.translation["surge"].position_m == 2.6
     pitch = cfg.rotation["pitch"]

@@ -310,7 +310,7 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
 
     assert long_build_warning(config.default()) is None  # the default builds in seconds
     seconds, laws = estimate_build_s(config.default())
-    assert laws == 3 and seconds < 60  # surge and sway share one law
+    assert laws == 4 and seconds < 60  # surge and sway differ (braking time, decay)
     long_cfg = tmp_path / "long.toml"
     long_cfg.write_text(config.default_text().replace("horizon = 10 ", "horizon = 60 "))
     assert config.load(long_cfg).mpc.horizon == 60
@@ -323,7 +323,7 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
     monkeypatch.setattr(build_command, "build_to_file", fake_build)
     assert cli.main(["build", str(long_cfg), "-o", str(tmp_path / "t.mcat"), "--quiet"]) == 0
     assert len(started) == 1 and started[0].startswith("mca build: warning: mpc.horizon = 60")
-    assert "about 4 min" in started[0] and started[0].count("\n") == 1
+    assert "about 5 min" in started[0] and started[0].count("\n") == 1
 
 
 def test_a_bad_zenoh_config_fails_serve_in_one_line_before_a_table_is_built(

@@ -97,7 +97,7 @@ def test_constraint_rows_match_simulation(axis):
             assert sign * e * (p.b[i] / limit) == pytest.approx(value[i], abs=1e-9), label
 
 
-@pytest.mark.parametrize("axis", ["surge", "heave", "yaw"])
+@pytest.mark.parametrize("axis", ["surge", "sway", "heave", "yaw"])
 def test_cost_matches_eq16(axis):
     p = build_problem(CFG, axis)
     w = CFG.cueing[axis].weights
@@ -105,7 +105,7 @@ def test_cost_matches_eq16(axis):
     rng = np.random.default_rng(4)
 
     decay = CFG.cueing[axis].reference_decay  # the default predicts r_k = decay^k r_0
-    assert decay == (0.95 if axis == "surge" else 1.0)
+    assert decay == (0.97 if axis == "sway" else 1.0)
 
     def direct(theta, z):
         x, moves = _simulate(p, CFG, axis, theta, z)
