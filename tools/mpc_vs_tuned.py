@@ -1,19 +1,21 @@
 """The explicit MPC of config variants against the tuned washout, per drive set.
 
     python tools/mpc_vs_tuned.py [--config C.toml] [--grid KEY=V1,V2,...]... [--variant V.toml]...
-                                 [--sets @tune,@test,@builtin] [--per-drive]
+                                 [--tuned-washout W.toml] [--sets @tune,@test,@builtin]
+                                 [--per-drive]
 
 Every grid point (``mca tune``'s grid syntax: ``cueing.xy.<key>`` sets surge and sway
 together; ``--variant`` adds whole config files; neither = the base config alone) gets its
 table built (a variant whose table fails to build is listed, not fatal), then the explicit
-MPC and the packaged tuned washout of the base config (``mca tune --washout``) cue every
-drive of every set (``@tune``, ``@test``, ``@builtin``, or drive names). Per variant and set
-it prints the mean and worst ``rmse_sf`` ratio MPC / tuned washout, the number of drives at
-or below 0.9, the limit violations and the worst swing past neutral after a manoeuvre
-(``swing``: the larger ``<surge|sway>.return_overshoot`` of ``fidelity.transitions``, the
-rail's unasked swing as a share of the excursion before it, target <= 0.1); ``--per-drive``
-adds every drive's ratio and swing, the tuned washout's swing beside it. The washout runs
-once, in the same run as every variant, so the ratios of one run are comparable.
+MPC and the tuned washout (the packaged file of ``mca tune --washout``, or
+``--tuned-washout``; with the base config's saturation) cue every drive of every set
+(``@tune``, ``@test``, ``@builtin``, or drive names). Per variant and set it prints the mean
+and worst ``rmse_sf`` ratio MPC / tuned washout, the number of drives at or below 0.9, the
+limit violations and the worst swing past neutral after a manoeuvre (``swing``: the larger
+``<surge|sway>.return_overshoot`` of ``fidelity.transitions``, the rail's unasked swing as a
+share of the excursion before it, target <= 0.1); ``--per-drive`` adds every drive's ratio
+and swing, the tuned washout's swing beside it. The washout runs once, in the same run as
+every variant, so the ratios of one run are comparable.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 from mca_server import config
 from mca_server.drives import library
 from mca_server.errors import BuildError
-from mca_server.fidelity import evaluate, metrics, transitions, tuning
+from mca_server.fidelity import evaluate, metrics, transitions, tuned_washout, tuning
 from mca_server.fidelity.evaluate import Job
 
 Row = tuple[str, str, str, float, float, float]
@@ -49,6 +51,8 @@ def main() -> int:
     ap.add_argument("--config", help="base config TOML (default: the built-in default)")
     ap.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...")
     ap.add_argument("--variant", action="append", default=[], metavar="V.toml")
+    ap.add_argument("--tuned-washout", metavar="W.toml",
+                    help="the tuned washout's parameters (default: the packaged file)")  # fmt: skip
     ap.add_argument("--sets", default="@tune,@test", help="comma-separated drive sets/names")
     ap.add_argument("--per-drive", action="store_true", help="print every drive's ratio")
     ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: cores)")
@@ -70,8 +74,9 @@ def main() -> int:
         except BuildError as e:  # listed, not fatal (as in ``mca tune``)
             failed.append((label, str(e)))
     variants = [(lab, c) for lab, c in variants if lab not in {f for f, _ in failed}]
-    evaluate.tuned(base)
-    jobs = evaluate.make_jobs([("tuned", base)], every, ["washout_tuned"])
+    washout = tuned_washout.load(args.tuned_washout) if args.tuned_washout else None
+    evaluate.tuned(base, washout)
+    jobs = evaluate.make_jobs([("tuned", base)], every, ["washout_tuned"], washout)
     jobs += evaluate.make_jobs(variants, every, ["mpc"])
     rows = evaluate._pool_map(_light, jobs, workers)
     ref = {d: (r, w) for c, d, a, r, _, w in rows if a == "washout_tuned"}
