@@ -7,7 +7,8 @@ From the probe's record alone (one clock, the probe's ``CLOCK_MONOTONIC``):
 - **unrequested parks**: the state leaving ``engaging``/``running`` at a tick where the probe
   asked for no ``park``/``estop``, with the sender's longest gap before it (so a park can be
   blamed on the sender or on the server);
-- **command spacing** at the probe, lost commands (``seq`` gaps);
+- **command spacing** at the probe while the platform moves (at rest the stream is a
+  heartbeat), lost commands (``seq`` gaps);
 - **sender pauses**: gaps between the probe's own sends;
 - **server CPU** (% of one core) while running and while idle, from /proc/<pid>/stat.
 
@@ -32,6 +33,7 @@ from mca_server.wire import protocol
 
 _LEAVING = (1, 2)  # engaging, running
 _STOPPED = (0, 3, 4)  # idle, parking, fault
+_MOVING = (1, 2, 3)  # engaging, running, parking: a command every tick
 _LATE_MS = 2.0  # as the replay audit counts late ticks
 
 
@@ -186,7 +188,11 @@ def _blame(
 
 
 def _spacing(record: ProbeRecord) -> dict[str, Any]:
-    gaps_ms = np.diff(record.recv_ns).astype(np.float64) / 1e6
+    """Spacing of the commands while the platform moves (engaging, running, parking): at rest
+    the stream is a heartbeat (docs/protocol.md), whose gaps are no delay."""
+    moving = np.isin(record.commands["state"], _MOVING)
+    both = moving[1:] & moving[:-1]
+    gaps_ms = np.diff(record.recv_ns)[both].astype(np.float64) / 1e6
     seq = record.commands["seq"].astype(np.int64)
     return {
         "spacing_ms": pct(gaps_ms),
@@ -298,7 +304,7 @@ def text(s: dict[str, Any]) -> list[str]:
     if s.get("state_reasons"):
         lines.append(f"  state changes (server's /events): {'; '.join(s['state_reasons'])}")
     lines.append(
-        f"  command spacing at the probe, ms: {_ms(c['spacing_ms'], 1.0)}; "
+        f"  command spacing at the probe while moving, ms: {_ms(c['spacing_ms'], 1.0)}; "
         f"gaps > 2 ms: {c['gaps_over_2ms']}"
     )
     if "tick_lateness_log" in s:
