@@ -1,5 +1,4 @@
-//! What the data plane counts ([`crate::plane::Plane::counts`]); `mca serve`'s status reports
-//! it.
+//! What the data plane counts (`Plane::counts`); `mca serve`'s status reports it.
 
 use crate::records::TOPICS;
 
