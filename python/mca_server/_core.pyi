@@ -419,9 +419,9 @@ class Link:
     speed is held at the last safe command at rest, counted in
     ``status()["actuator_commands_held"]``, logged as a ``fault`` event and latches fault)
     and its ``ActuatorCommand`` is put on ``<prefix>/<rig>/platform/actuators``
-    and logged. At rest (idle or fault, the command unchanged but for ``t``) commands are a
-    heartbeat of ``rest_command_rate_hz`` (InputError unless > 0; at or above the tick rate:
-    every tick); the ticks between are logged with ``publish_ns`` 0 and counted in
+    and logged. At rest (idle or fault, no new input, the command unchanged but for ``t``)
+    commands are a heartbeat of ``rest_command_rate_hz`` (InputError unless > 0; at or above
+    the tick rate: every tick); the ticks between are logged with ``publish_ns`` 0 and counted in
     ``status()["commands_skipped_at_rest"]``. Nothing here takes the GIL on the data path."""
 
     def __new__(

@@ -301,7 +301,8 @@ impl Plane {
 
     fn publish(&self, rec: &TickRecord, put: &mut dyn FnMut(Outlet, &[u8]) -> bool) {
         let (row, actuators) = self.guarded(rec);
-        if !lock(&self.rest).admit(rec.info.state, rec.info.tick, &row) {
+        let info = &rec.info;
+        if !lock(&self.rest).admit(info.state, info.tick, info.input_seq, &row) {
             self.rest_skipped.fetch_add(1, Ordering::Relaxed);
             self.log_tick(rec, 0);
             return;
