@@ -56,7 +56,7 @@ test-timing:  ## tests with tight wall-clock thresholds: run alone, on a quiet m
 
 FUZZ_TESTS = wire csv config table log
 
-fuzz:  ## long seeded fuzzing: 20 000 examples per fuzz test, 100 000 per decoder/loader (~1 h)
+fuzz:  ## long seeded fuzzing: 20 000 examples per fuzz test, 100 000 per decoder/loader (~50 min)
 	PROPTEST_CASES=100000 cargo test -p mca_core --locked --release --test fuzz_table
 	for t in $(FUZZ_TESTS); do \
 		HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q -p no:cacheprovider \

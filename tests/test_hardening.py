@@ -7,6 +7,7 @@ The log and recover cases are in ``test_hardening_logs.py``, the build's helper 
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -341,3 +342,23 @@ def test_a_bad_zenoh_config_fails_serve_in_one_line_before_a_table_is_built(
     assert code == 2 and "z.json5" in line and "is invalid" in line
     assert ".rs:" not in line, line
     assert not cache.exists() or not any(cache.iterdir())
+
+
+def test_a_busy_endpoint_fails_serve_in_one_line_without_zenoh_source_locations(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Found from outside: zenoh's reason for a listen endpoint in use nests the source
+    location inside brackets (``… (os error 98) at …/tcp.rs:61.]``); the line drops it."""
+    from service_helpers import service_table, write_config
+
+    cfg = write_config(tmp_path, "busy")
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        code, err = run_cli(capsys, "serve", "--config", str(cfg), "--table",
+                            str(service_table()), "--listen", f"tcp/127.0.0.1:{port}",
+                            "--log", str(tmp_path / "busy.mcap"))  # fmt: skip
+    line = one_error_line(err, "serve")
+    assert code == 2 and "Address already in use" in line, line
+    assert ".rs:" not in line and "/.cargo/" not in line, line

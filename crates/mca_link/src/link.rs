@@ -81,19 +81,38 @@ fn err(what: &str) -> impl FnOnce(zenoh::Error) -> LinkError + '_ {
 }
 
 /// A zenoh error's message on one line, without the `at <zenoh source>.rs:<line>.` that
-/// zenoh appends (where in zenoh it was raised is not the user's business).
+/// zenoh appends (where in zenoh it was raised is not the user's business), also where a
+/// nested error put it inside brackets (`[… (os error 98) at …/tcp.rs:61.]`).
 fn zenoh_reason(message: &str) -> String {
-    let line = message.split_whitespace().collect::<Vec<_>>().join(" ");
-    match line.rfind(" at ") {
-        Some(i) if is_source_location(&line[i + 4..]) => line[..i].to_owned(),
-        _ => line,
+    let words: Vec<&str> = message.split_whitespace().collect();
+    let mut out: Vec<String> = Vec::with_capacity(words.len());
+    let mut i = 0;
+    while i < words.len() {
+        if words[i] == "at" {
+            if let Some(closing) = words.get(i + 1).and_then(|w| source_location_tail(w)) {
+                match out.last_mut() {
+                    Some(last) => last.push_str(closing),
+                    None if !closing.is_empty() => out.push(closing.to_owned()),
+                    None => {}
+                }
+                i += 2;
+                continue;
+            }
+        }
+        out.push(words[i].to_owned());
+        i += 1;
     }
+    out.join(" ")
 }
 
-fn is_source_location(s: &str) -> bool {
-    let s = s.strip_suffix('.').unwrap_or(s);
-    s.rsplit_once(".rs:")
-        .is_some_and(|(_, n)| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+/// When `word` is `<path>.rs:<line>`, with an optional `.` and closing brackets after it:
+/// those brackets (to keep); otherwise `None`.
+fn source_location_tail(word: &str) -> Option<&str> {
+    let located = word.trim_end_matches([']', ')', '}']);
+    let closing = &word[located.len()..];
+    let located = located.strip_suffix('.').unwrap_or(located);
+    let (_, line) = located.rsplit_once(".rs:")?;
+    (!line.is_empty() && line.bytes().all(|b| b.is_ascii_digit())).then_some(closing)
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -366,6 +385,15 @@ mod tests {
         assert_eq!(
             zenoh_reason("Unicast not supported for foo protocol at a/lib.rs:183."),
             "Unicast not supported for foo protocol"
+        );
+        // Inside the brackets of a nested error (a busy endpoint, seen from outside).
+        assert_eq!(
+            zenoh_reason(
+                "Can not create a new TCP listener bound to tcp/127.0.0.1:7447: [127.0.0.1:7447: \
+                 Address already in use (os error 98) at /r/zenoh-link-commons/src/tcp.rs:61.]"
+            ),
+            "Can not create a new TCP listener bound to tcp/127.0.0.1:7447: [127.0.0.1:7447: \
+             Address already in use (os error 98)]"
         );
         // An " at " that is not a source location stays.
         assert_eq!(

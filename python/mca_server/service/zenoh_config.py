@@ -33,13 +33,14 @@ _TUNING: dict[str, object] = {
 }
 
 
-# zenoh's errors end with where in zenoh's source they were raised: not the user's business.
-_SOURCE_SUFFIX = re.compile(r"\s+at \S+\.rs:\d+\.?$")
+# zenoh's errors say where in zenoh's source they were raised (at the end, or inside the
+# brackets of a nested error): not the user's business.
+_SOURCE_LOCATION = re.compile(r"\s+at \S+?\.rs:\d+\.?(?=[\])}]*(?:\s|$))")
 
 
 def zenoh_reason(exc: BaseException) -> str:
-    """A zenoh error's message on one line, without zenoh's source location."""
-    return _SOURCE_SUFFIX.sub("", " ".join(str(exc).split()))
+    """A zenoh error's message on one line, without zenoh's source locations."""
+    return _SOURCE_LOCATION.sub("", " ".join(str(exc).split()))
 
 
 def config_path(name: str, base_dir: str | Path) -> Path | None:
