@@ -8,9 +8,9 @@ import subprocess
 import sys
 
 
-def _run(code: str) -> str:
+def _run(code: str, *argv: str) -> str:
     return subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60
+        [sys.executable, "-c", code, *argv], capture_output=True, text=True, check=True, timeout=60
     ).stdout
 
 
@@ -23,10 +23,48 @@ def test_memory_lock_reports_its_outcome() -> None:
     verdict, status = _run(code).split("\n", 1)
     locked_kb = int(next(ln for ln in status.splitlines() if ln.startswith("VmLck:")).split()[1])
     if os.geteuid() == 0:  # root may lock any amount: the lock must take and pin pages
-        assert verdict == "memory locked"
+        assert verdict.startswith("memory locked, ")
         assert locked_kb > 0
     else:  # an unprivileged run may be refused; it must say so and not raise
-        assert verdict == "memory locked" or verdict.startswith("memory not locked (")
+        assert verdict.startswith(("memory locked", "memory not locked ("))
+
+
+# The Rust extension's mappings, their size and resident kB, read from /proc/self/smaps.
+_RESIDENT = """
+import sys
+from mca_server import _core
+from mca_server.service.process_memory import lock_memory
+if sys.argv[1] == "lock":
+    print(lock_memory())
+else:
+    print("not locked")
+kb = {"Size:": 0, "Rss:": 0}
+inside = False
+for line in open("/proc/self/smaps"):
+    head = line.split()
+    if "-" in head[0] and len(head) >= 5:  # a mapping's first line
+        inside = len(head) == 6 and head[5] == _core.__file__
+    elif inside and head[0] in kb:
+        kb[head[0]] += int(head[1])
+print(kb["Size:"], kb["Rss:"])
+"""
+
+
+def test_the_lock_faults_the_whole_extension_in() -> None:
+    def run(mode: str) -> tuple[str, int, int]:
+        out = _run(_RESIDENT, mode).splitlines()
+        size_kb, rss_kb = (int(x) for x in out[1].split())
+        return out[0], size_kb, rss_kb
+
+    verdict, size_kb, rss_kb = run("lock")
+    _, plain_size_kb, plain_rss_kb = run("plain")
+    assert size_kb > 1024 and plain_size_kb == size_kb  # the extension is MiBs of code
+    assert plain_rss_kb < 0.9 * plain_size_kb, "only what was run is resident without it"
+    if os.geteuid() == 0:
+        assert verdict.startswith("memory locked, ") and verdict.endswith("of code pre-faulted")
+        assert rss_kb == size_kb, (verdict, size_kb, rss_kb)
+    else:
+        assert verdict.startswith(("memory locked", "memory not locked ("))
 
 
 # Frees a 4 MiB block (glibc then raises its dynamic mmap threshold to 4 MiB), allocates

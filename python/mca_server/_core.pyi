@@ -435,7 +435,7 @@ class Link:
         log_capacity: int = 32768,
         query_capacity: int = 64,
         hexapod: Hexapod | None = None,
-        rest_command_rate_hz: float = 100.0,
+        rest_command_rate_hz: float = 50.0,
     ) -> Self: ...
     def start(self) -> None:
         """Start the publisher thread and declare the liveliness token ``<prefix>/<rig>/alive``."""

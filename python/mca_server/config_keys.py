@@ -156,9 +156,11 @@ SERVICE = {
     ),
     "rig": Key("rig1", doc="rig name, one key space per rig; the same rule as `prefix`"),
     "zenoh_config": Key("", doc="path to a zenoh JSON5 config (relative to this file)"),
-    "status_rate_hz": Key(20.0, 1.0, 100.0, "Hz", "status publication rate"),
+    # 10 Hz status and a 50 Hz heartbeat at rest: ~1 % of a core less at idle than 20 and
+    # 100 Hz (the zenoh tx thread's cost per message; the issue 12 note has the figures)
+    "status_rate_hz": Key(10.0, 1.0, 100.0, "Hz", "status publication rate"),
     "rest_command_rate_hz": Key(
-        100.0, 1.0, 10000.0, "Hz", "commands at rest (idle/fault, unchanged) are put this often"
+        50.0, 1.0, 10000.0, "Hz", "commands at rest (idle/fault, unchanged) are put this often"
     ),
     "log_dir": Key("logs", doc="directory of MCAP logs (relative to the working dir)"),
     "flush_interval_s": Key(0.05, 0.005, 1.0, "s", "MCAP flush period (crash loss bound)"),

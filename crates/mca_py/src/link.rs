@@ -39,7 +39,7 @@ impl PyLink {
     #[new]
     #[pyo3(signature = (engine, zenoh_json5, prefix, rig, io_priority = 0, keep_tids = Vec::new(),
                         log_capacity = 32_768, query_capacity = 64, hexapod = None,
-                        rest_command_rate_hz = 100.0))]
+                        rest_command_rate_hz = 50.0))]
     #[allow(clippy::too_many_arguments)] // reason: Python keyword arguments of the constructor
     fn new(
         py: Python<'_>,

@@ -82,7 +82,6 @@ class Server:
         self._core = native_core()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
-        self._last_status = 0.0
         self._log_dropped_seen = 0
         self.log_path = options.log_path or self._default_log_path()
         self.engine: Any = None
@@ -229,13 +228,14 @@ class Server:
     # ---- threads -----------------------------------------------------------------------
 
     def _status_loop(self) -> None:
+        # wakes once per status (not a poll every 20 ms) and at once on stop
         period = 1.0 / self.cfg.service.status_rate_hz
-        while not self._stop.is_set():
-            time.sleep(_POLL_S)
-            now = time.monotonic()
-            if now - self._last_status >= period:
-                self._last_status = now
-                self._publish_status()
+        due = time.monotonic()
+        while not self._stop.wait(max(0.0, due - time.monotonic())):
+            self._publish_status()
+            due += period
+            if due < time.monotonic():  # fell behind (a stall): keep the rate, not a burst
+                due = time.monotonic() + period
 
     def _status(self) -> dict[str, Any]:
         st = dict(self.engine.status())

@@ -24,6 +24,18 @@ use crate::supervisor::{ControlRequest, SupervisorState, TransitionCause};
 /// per tick, to the deadline).
 const EARLY_ARMED_TICKS: u64 = 32;
 
+/// Stack the tick thread writes once before its first tick: the deeper call paths of later
+/// states (engage, parking, a fault) then find their stack pages mapped (and locked under
+/// the server's `mlockall`) instead of faulting them in mid-drive. A spawned thread has
+/// 2 MiB of stack.
+const STACK_PREFAULT_BYTES: usize = 256 * 1024;
+
+#[inline(never)]
+fn prefault_stack() {
+    let pages = [0u8; STACK_PREFAULT_BYTES];
+    std::hint::black_box(&pages);
+}
+
 /// What moves the tick starts off the plain grid: the phase lock and the input wait.
 pub(super) struct Pacing {
     pub lock: PhaseLock,
@@ -233,6 +245,7 @@ pub(super) fn tick_loop(
     }
 
     shared.register_tick_thread();
+    prefault_stack();
     let mut command = PlatformCommand::default();
     let mut tick = first_tick;
     let mut grid = Grid {
