@@ -1,5 +1,6 @@
-"""The floor under ``mca probe``'s latency on this machine: the probe's Python client against
-a zenoh echo in Rust that does nothing else (``crates/mca_link/examples/zenoh_echo.rs``).
+"""The floor under ``mca probe``'s latency on this machine: a Python client built like the
+probe's against a zenoh echo in Rust that does nothing else
+(``crates/mca_link/examples/zenoh_echo.rs``).
 
     python tools/zenoh_floor.py [--runs 3] [--seconds 15] [--rate-hz 1000] [--echo-priority 49]
 
