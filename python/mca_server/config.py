@@ -80,8 +80,14 @@ class AxisCueing:
     tilt_braking_decel_rad_s2: float
     tilt_rate_time_constant_s: float
     weights: Weights
-    #: The table's reference predictor: r_k = r_0 * reference_decay^k (1: constant).
+    #: The table's reference predictor: r_k = r_0 * reference_decay^k (1: constant) ...
     reference_decay: float = 1.0
+    #: ... + τ (1 − e^(−k dt/τ)) r'_0 with τ = reference_trend_s (0: no trend parameter).
+    reference_trend_s: float = 0.0
+    #: Parameter box of r'_0 (m/s³; yaw: rad/s²).
+    reference_rate_limit: float = 30.0
+    #: Online: time constant of the first-order filter that estimates r'_0 (s).
+    reference_rate_filter_s: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -180,6 +186,9 @@ class Config:
         for cue in data["cueing"].values():
             if cue["reference_decay"] == 1.0:  # the seed's constant reference keeps its hash
                 del cue["reference_decay"]
+            if cue["reference_trend_s"] == 0.0:  # without a trend parameter, as before
+                del cue["reference_trend_s"], cue["reference_rate_limit"]
+                del cue["reference_rate_filter_s"]
         return data
 
     @property
@@ -403,6 +412,7 @@ def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
     if axis == "yaw":
         v["reference_limit"] = math.radians(v["reference_limit"])
         v["braking_decel"] = math.radians(v["braking_decel"])
+        v["reference_rate_limit"] = math.radians(v["reference_rate_limit"])
     t = {k: _value(sec, k, key, where) for k, key in keys.CUEING_TILT.items()}
     w_sec = _section(sec, "weights", f"{where}.weights")
     _check_keys(w_sec, set(keys.WEIGHTS), f"{where}.weights")
@@ -426,6 +436,9 @@ def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
         tilt_rate_time_constant_s=t["tilt_rate_time_constant_s"],
         weights=weights,
         reference_decay=v["reference_decay"],
+        reference_trend_s=v["reference_trend_s"],
+        reference_rate_limit=v["reference_rate_limit"],
+        reference_rate_filter_s=v["reference_rate_filter_s"],
     )
 
 

@@ -66,6 +66,20 @@ CUEING_COMMON = {
         "reference predictor of the table: r_k = r_0 * decay^k over the horizon (1: the "
         "seed's constant reference)",
     ),
+    "reference_trend_s": Key(
+        0.0,
+        0.0,
+        10.0,
+        "s",
+        "trend of the reference predictor: r_k = r_0 * decay^k + tau * (1 - exp(-k dt / tau)) "
+        "* r'_0, r'_0 the reference's filtered rate of change, an extra table parameter (0: off)",
+    ),
+    "reference_rate_limit": Key(
+        30.0, 0.01, 1000.0, "m/s^3 (yaw: deg/s^2)", "parameter box of the reference's rate"
+    ),
+    "reference_rate_filter_s": Key(
+        0.05, 0.001, 1.0, "s", "online: time constant of the first-order filter of r'_0"
+    ),
 }
 CUEING_TILT = {
     "tilt_braking_time_s": Key(1.0, 0.05, 10.0, "s", "braking time of the tilt condition"),

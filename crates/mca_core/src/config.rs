@@ -104,7 +104,14 @@ pub struct AxisCueing {
     pub tilt_braking_decel_rad_s2: f64,
     /// T_v of the tilt-rate limit law (s).
     pub tilt_rate_time_constant_s: f64,
+    /// Time constant of the first-order filter that estimates the reference's rate for a
+    /// table with a trend parameter (s; `reference_rate_filter_s`, absent from a config
+    /// without a trend: [`DEFAULT_REFERENCE_RATE_FILTER_S`]).
+    pub reference_rate_filter_s: f64,
 }
+
+/// `cueing.<axis>.reference_rate_filter_s` where the config has no trend (and no key).
+pub const DEFAULT_REFERENCE_RATE_FILTER_S: f64 = 0.05;
 
 /// Classical washout parameters of one axis (`washout.<axis>`, seed Table 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -266,6 +273,10 @@ fn axis_cueing(root: &Value, axis: &str) -> Result<AxisCueing, CoreError> {
         tilt_braking_time_s: positive(root, &key("tilt_braking_time_s"))?,
         tilt_braking_decel_rad_s2: positive(root, &key("tilt_braking_decel_rad_s2"))?,
         tilt_rate_time_constant_s: positive(root, &key("tilt_rate_time_constant_s"))?,
+        reference_rate_filter_s: match node(root, &key("reference_rate_filter_s")) {
+            Ok(_) => positive(root, &key("reference_rate_filter_s"))?,
+            Err(_) => DEFAULT_REFERENCE_RATE_FILTER_S,
+        },
     })
 }
 

@@ -171,19 +171,39 @@ class Agreement:
     per_axis: dict[str, float] = field(default_factory=dict)
 
 
+def reference_rate(reference: FloatArray, dt_s: float, filter_s: float) -> FloatArray:
+    """The core's estimate of the reference's rate, tick by tick (``cueing/reference_rate.rs``):
+    the finite difference through a first-order low-pass of time constant ``filter_s``, 0 at
+    the first tick."""
+    gain = -np.expm1(-dt_s / filter_s)
+    out = np.zeros(len(reference))
+    rate = 0.0
+    for k in range(1, len(reference)):
+        rate += gain * ((reference[k] - reference[k - 1]) / dt_s - rate)
+        out[k] = rate
+    return out
+
+
 def thetas_of_run(cfg: Config, vehicle: FloatArray, sim: FloatArray, axis: str) -> FloatArray:
-    """θ of every tick of a core run: the state at the tick and the held reference."""
+    """θ of every tick of a core run: the state at the tick and the held reference (and its
+    filtered rate, for a table with a trend parameter)."""
     from mca_server.fidelity.metrics import resample_vehicle
 
     g = cfg.mpc.gravity_m_s2
     veh = resample_vehicle(vehicle, sim[:, 0])
     if axis == "surge":
-        return np.column_stack([sim[:, 1], sim[:, 7], -sim[:, 5], -sim[:, 14], veh[:, 1]])
-    if axis == "sway":
-        return np.column_stack([sim[:, 2], sim[:, 8], sim[:, 4], sim[:, 13], veh[:, 2]])
-    if axis == "heave":
-        return np.column_stack([sim[:, 3], sim[:, 9], veh[:, 3] - g])
-    return np.column_stack([sim[:, 6], sim[:, 15], veh[:, 6]])
+        cols = [sim[:, 1], sim[:, 7], -sim[:, 5], -sim[:, 14], veh[:, 1]]
+    elif axis == "sway":
+        cols = [sim[:, 2], sim[:, 8], sim[:, 4], sim[:, 13], veh[:, 2]]
+    elif axis == "heave":
+        cols = [sim[:, 3], sim[:, 9], veh[:, 3] - g]
+    else:
+        cols = [sim[:, 6], sim[:, 15], veh[:, 6]]
+    cue = cfg.cueing[axis]
+    if cue.reference_trend_s > 0.0:
+        dt_s = 1.0 / cfg.engine.tick_rate_hz
+        cols.append(reference_rate(cols[-1], dt_s, cue.reference_rate_filter_s))
+    return np.column_stack(cols)
 
 
 def law_agreement(

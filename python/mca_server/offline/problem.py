@@ -7,7 +7,10 @@ Derivation with the seed's equation numbers: ``docs/formulation.md``. The result
 where z stacks the ``Nc`` free moves (move blocking: u_k = u_{Nc-1} for k ≥ Nc-1) and θ is
 the augmented state of eq. (7) (platform state plus the reference r_0; the reference model
 of eq. (6) predicts r_k = d^k r_0 with d = ``cueing.<axis>.reference_decay``, d = 1 being
-the seed's constant reference A_r = 1).
+the seed's constant reference A_r = 1). With a trend time τ =
+``cueing.<axis>.reference_trend_s`` > 0, θ also holds the reference's rate r'_0 and the
+prediction is r_k = d^k r_0 + τ (1 − e^(−k·dt/τ)) r'_0: the rate, extrapolated and fading
+with τ (``docs/formulation.md`` §1).
 The first ``n_u`` entries of z are the move applied now.
 """
 
@@ -139,7 +142,12 @@ def build_problem(cfg: Config, axis: str) -> MpQp:
         x_max = [pos_max, vel_max]
         u_max = [acc_max]
     n_x, n_u = a_mat.shape[0], b_mat.shape[1]
-    n_theta, n_z = n_x + 1, n_u * n_c
+    tau_s = cue.reference_trend_s
+    theta_abs_max = [*x_max, cue.reference_limit]
+    if tau_s > 0.0:
+        names.append("ref_rate_rad_s2" if axis == "yaw" else "ref_rate_m_s3")
+        theta_abs_max.append(cue.reference_rate_limit)
+    n_theta, n_z = len(theta_abs_max), n_u * n_c
     phi, gam, sel = _prediction(a_mat, b_mat, n_steps, n_u, n_c)
 
     def state(k: int, i: int) -> tuple[F64, F64]:
@@ -153,6 +161,15 @@ def build_problem(cfg: Config, axis: str) -> MpQp:
 
     ref = np.zeros(n_theta)
     ref[n_x] = 1.0
+    ref_rate = np.zeros(n_theta)
+    if tau_s > 0.0:
+        ref_rate[n_x + 1] = 1.0
+
+    def predicted_reference(k: int) -> F64:
+        """θ-coefficients of the predicted reference r_k."""
+        trend = tau_s * -np.expm1(-k * dt_s / tau_s) if tau_s > 0.0 else 0.0
+        return np.asarray(cue.reference_decay**k * ref + trend * ref_rate, dtype=np.float64)
+
     ex = _Affine(n_z, n_theta)
 
     # Cost of eq. (16): tracking error for k = 0..N-1, states for k = 1..N (the terminal
@@ -167,7 +184,7 @@ def build_problem(cfg: Config, axis: str) -> MpQp:
             if two_dof:
                 tz, tth = state(k, 2)  # ... plus g·tilt (eq. 16, C_m third row)
                 ez, eth = ez + g * tz, eth + g * tth
-        ex.cost(w.specific_force, ez, eth - cue.reference_decay**k * ref)
+        ex.cost(w.specific_force, ez, eth - predicted_reference(k))
         for i, wi in enumerate(input_w):
             ex.cost(wi, *move(k, i))
     for k in range(1, n_steps + 1):
@@ -203,9 +220,9 @@ def build_problem(cfg: Config, axis: str) -> MpQp:
             eth = pth + mpc.c_v * t_s * vth + mpc.c_u * 0.5 * t_s * t_s * uth
             ex.bound(f"{label}[k={k}]", lim, ez, eth)
 
-    A, b, S, labels = _clean_rows(ex.rows, np.array([*x_max, cue.reference_limit]))
+    theta_max = np.array(theta_abs_max, dtype=np.float64)
+    A, b, S, labels = _clean_rows(ex.rows, theta_max)
     H = 0.5 * (ex.H + ex.H.T)
-    theta_max = np.array([*x_max, cue.reference_limit], dtype=np.float64)
     return MpQp(
         H=np.ascontiguousarray(H),
         F=np.ascontiguousarray(ex.F),

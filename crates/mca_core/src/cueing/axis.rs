@@ -1,6 +1,7 @@
 //! One cueing axis: its drive (explicit MPC table, classical washout or off), its linear
 //! and tilt DOF with their bounds, and the law of each supervisor mode, clamped.
 
+use super::reference_rate::ReferenceRate;
 use super::{Algorithm, FirstMove};
 use crate::config::{AxisModel, DofLimits, OnlineConfig, CUEING_AXES, SURGE, YAW};
 use crate::locate::Location;
@@ -58,6 +59,8 @@ pub(super) struct Axis {
     /// What the linear DOF's park budget starts from (yaw: a rotation).
     lin_kind: DofKind,
     gravity_m_s2: f64,
+    /// The tracked reference's filtered rate (θ's last entry for a table with a trend).
+    reference_rate: ReferenceRate,
 }
 
 fn soft(u: f64, l: &DofLimits) -> f64 {
@@ -86,29 +89,32 @@ fn at_neutral(s: DofState, l: &DofLimits) -> bool {
     s.pos.abs() <= NEUTRAL_REL * l.pos_max && s.vel.abs() <= NEUTRAL_REL * l.vel_max
 }
 
-/// The explicit law of table `t` for the axis state `lin` (and `tilt`) and `reference`: θ
-/// clamped into the box, then located; the first move `u` (its first `t.n_u` entries).
-/// θ of an MPC axis (eq. 16: `[pos, vel, tilt, tilt rate, ref]`, 1-DOF `[pos, vel, ref]`),
-/// clamped into the table's box; the first `t.n_theta` entries are used.
-fn theta_of(t: &AxisTable, lin: DofState, tilt: DofState, reference: f64) -> [f64; 5] {
-    let mut theta = [0.0; 5];
+/// θ of an MPC axis (eq. 16: `[pos, vel, tilt, tilt rate, ref]`, 1-DOF `[pos, vel, ref]`;
+/// a table with a trend parameter has the reference's rate after them), clamped into the
+/// table's box; the first `t.n_theta` entries are used.
+fn theta_of(t: &AxisTable, lin: DofState, tilt: DofState, reference: f64, rate: f64) -> [f64; 6] {
+    let mut theta = [0.0; 6];
     let n = t.n_theta;
-    if n == 5 {
-        theta = [lin.pos, lin.vel, tilt.pos, tilt.vel, reference];
+    if t.n_u == 2 {
+        theta = [lin.pos, lin.vel, tilt.pos, tilt.vel, reference, rate];
     } else {
-        theta[..3].copy_from_slice(&[lin.pos, lin.vel, reference]);
+        theta[..4].copy_from_slice(&[lin.pos, lin.vel, reference, rate]);
     }
     t.clamp_to_box(&mut theta[..n]);
     theta
 }
 
+/// The explicit law of table `t` for the axis state `lin` (and `tilt`), `reference` and its
+/// `rate`: θ clamped into the box, then located; the first move `u` (its first `t.n_u`
+/// entries).
 pub(super) fn mpc_law(
     t: &AxisTable,
     lin: DofState,
     tilt: DofState,
     reference: f64,
+    rate: f64,
 ) -> ([f64; 2], Location) {
-    let theta = theta_of(t, lin, tilt, reference);
+    let theta = theta_of(t, lin, tilt, reference, rate);
     let mut u = [0.0; 2];
     let loc = t.evaluate_into(&theta[..t.n_theta], &mut u[..t.n_u]);
     (u, loc)
@@ -118,6 +124,11 @@ impl Axis {
     /// The tilt DOF's state (zero for heave and yaw).
     pub(super) fn tilt_state(&self) -> DofState {
         self.tilt.map(|(s, _)| s).unwrap_or_default()
+    }
+
+    /// The reference's filtered rate as of the last cue tick.
+    pub(super) fn reference_rate(&self) -> f64 {
+        self.reference_rate.rate()
     }
 
     /// Law accelerations (linear, tilt) and the table location, for `Mode::Cue`. An MPC
@@ -132,15 +143,16 @@ impl Axis {
         let (lin, tilt) = (self.lin, self.tilt_state());
         match &mut self.drive {
             Drive::Mpc(t) => {
+                let rate = self.reference_rate.update(reference);
                 let (u, loc) = match law {
                     Some((axis, law)) => {
-                        let theta = theta_of(t, lin, tilt, reference);
+                        let theta = theta_of(t, lin, tilt, reference, rate);
                         let mut u = [0.0; 2];
                         law.first_move(axis, &theta[..t.n_theta], &mut u[..t.n_u]);
                         (u, None)
                     }
                     None => {
-                        let (u, loc) = mpc_law(t, lin, tilt, reference);
+                        let (u, loc) = mpc_law(t, lin, tilt, reference, rate);
                         (u, Some((loc.region, loc.inside)))
                     }
                 };
@@ -164,6 +176,9 @@ impl Axis {
         dt_s: f64,
         law: Option<(usize, &mut (dyn FirstMove + 'a))>,
     ) -> AxisTick {
+        if !matches!(mode, Mode::Cue { .. }) {
+            self.reference_rate.reset();
+        }
         let (lin_law, tilt_law, loc) = match mode {
             Mode::Cue { ramp } => match self.drive {
                 Drive::Off => (
@@ -307,10 +322,16 @@ pub(super) fn build_axis(
                     "cueing.{name}.model: the table has no axis '{name}'"
                 ))
             })?;
-            if (t.n_theta, t.n_u) != want {
+            // n_theta + 1: the reference's rate (a trend parameter) after the reference
+            if t.n_u != want.1 || !(t.n_theta == want.0 || t.n_theta == want.0 + 1) {
                 return Err(CoreError::Config(format!(
-                    "cueing.{name}.model: the table's axis has n_theta={}, n_u={} (expected {}, {})",
-                    t.n_theta, t.n_u, want.0, want.1
+                    "cueing.{name}.model: the table's axis has n_theta={}, n_u={} (expected \
+                     {} or {} with a trend, {})",
+                    t.n_theta,
+                    t.n_u,
+                    want.0,
+                    want.0 + 1,
+                    want.1
                 )));
             }
             if model == AxisModel::TwoDof {
@@ -332,5 +353,6 @@ pub(super) fn build_axis(
             DofKind::Linear
         },
         gravity_m_s2: cfg.mpc.gravity_m_s2,
+        reference_rate: ReferenceRate::new(c.reference_rate_filter_s, dt_s),
     })
 }

@@ -18,8 +18,10 @@
 //! |---|---|
 //! | `mod.rs` | [`Cueing`]: inputs, requests, the tick, the command row |
 //! | `axis.rs` | one axis: its drive, DOF states and bounds, the law of each mode |
+//! | `reference_rate.rs` | the filtered rate of the reference, for a table with a trend |
 
 mod axis;
+mod reference_rate;
 
 use crate::config::{Limits, OnlineConfig, HEAVE, SURGE, SWAY, YAW};
 use crate::platform::DofState;
@@ -237,7 +239,8 @@ impl Cueing {
         let refs = self.references();
         for (axis, &reference) in self.axes.iter().zip(&refs) {
             if let Drive::Mpc(t) = &axis.drive {
-                std::hint::black_box(mpc_law(t, axis.lin, axis.tilt_state(), reference));
+                let rate = axis.reference_rate();
+                std::hint::black_box(mpc_law(t, axis.lin, axis.tilt_state(), reference, rate));
             }
         }
     }
