@@ -327,6 +327,20 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
     assert "about 5 min" in started[0] and started[0].count("\n") == 1
 
 
+def test_a_build_with_a_trend_parameter_is_announced_as_the_long_build_it_is() -> None:
+    from mca_server.offline.build_estimate import estimate_build_s, long_build_warning
+
+    text = config.default_text() + "\n[cueing.sway]\nreference_trend_s = 0.2\n"
+    trend = config.loads(text)
+    seconds, laws = estimate_build_s(trend)
+    assert laws == 4 and seconds > 4 * 60  # a 6-D law at horizon 10: ~5 min at the least
+    warning = long_build_warning(trend)
+    assert warning is not None and "cueing.<sway>.reference_trend_s > 0" in warning
+    assert "at least 5 min" in warning and "docs/fidelity.md" in warning
+    short = config.loads(text.replace("\nhorizon = 10 ", "\nhorizon = 2 "))
+    assert long_build_warning(short) is None
+
+
 def test_a_bad_zenoh_config_fails_serve_in_one_line_before_a_table_is_built(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -6,21 +6,37 @@ The build time grows about linearly with the prediction horizon, about
 plus its verification) on a 2-core machine, little with the sample time (measurements in
 docs/offline-cueing.md, "Build time"). The estimate is rough (a loaded machine takes
 longer), but it tells 20 s from 4 minutes.
+
+A law with a trend parameter (``cueing.<axis>.reference_trend_s`` > 0: θ one dimension
+more) grows faster than linearly: its point-location tree copies the 6-D regions at every
+split. Measured (docs/fidelity.md, third study): horizon 5, ~70 s per law; horizon 10, not
+finished after 13 min. Such a law is estimated at ``S_PER_TREND_STEP2`` seconds per squared
+horizon step, a lower bound from the horizon-5 figure.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from mca_server.config import Config
+
+if TYPE_CHECKING:
+    from mca_server.offline.problem import MpQp
 
 #: Seconds of build per horizon step and distinct axis law (reference machine).
 S_PER_HORIZON_STEP = 1.3
+#: Seconds of build per squared horizon step of a law with a trend parameter (at least).
+S_PER_TREND_STEP2 = 2.9
 #: Builds estimated to take longer than this (seconds) are announced.
 LONG_BUILD_S = 60.0
 
 
-def estimate_build_s(cfg: Config) -> tuple[float, int]:
-    """(estimated build seconds, distinct axis laws) of ``cfg``'s table."""
-    from mca_server.offline.problem import MpQp, build_problem
+def _has_trend(parameter_names: list[str]) -> bool:
+    return parameter_names[-1].startswith("ref_rate")
+
+
+def _distinct_laws(cfg: Config) -> list[MpQp]:
+    from mca_server.offline.problem import build_problem
     from mca_server.offline.table_builder import same_mp_qp, table_axes
 
     distinct: list[MpQp] = []
@@ -28,17 +44,38 @@ def estimate_build_s(cfg: Config) -> tuple[float, int]:
         p = build_problem(cfg, axis)
         if not any(same_mp_qp(p, q) for q in distinct):
             distinct.append(p)
-    return S_PER_HORIZON_STEP * cfg.mpc.horizon * len(distinct), len(distinct)
+    return distinct
+
+
+def _law_s(p: MpQp, horizon: int) -> float:
+    if _has_trend(p.parameter_names):
+        return S_PER_TREND_STEP2 * horizon * horizon
+    return S_PER_HORIZON_STEP * horizon
+
+
+def estimate_build_s(cfg: Config) -> tuple[float, int]:
+    """(estimated build seconds, distinct axis laws) of ``cfg``'s table."""
+    laws = _distinct_laws(cfg)
+    return sum(_law_s(p, cfg.mpc.horizon) for p in laws), len(laws)
 
 
 def long_build_warning(cfg: Config) -> str | None:
     """One line announcing a build estimated to take more than ``LONG_BUILD_S``, or None."""
-    seconds, laws = estimate_build_s(cfg)
+    laws = _distinct_laws(cfg)
+    seconds = sum(_law_s(p, cfg.mpc.horizon) for p in laws)
     if seconds <= LONG_BUILD_S:
         return None
+    trend = [p.axis for p in laws if _has_trend(p.parameter_names)]
+    if trend:
+        return (
+            f"warning: cueing.<{'|'.join(trend)}>.reference_trend_s > 0 at mpc.horizon = "
+            f"{cfg.mpc.horizon}: this build will take at least {seconds / 60:.0f} min (a trend "
+            "adds the reference's rate to θ; measured: horizon 5 ~70 s per law, horizon 10 "
+            "not finished after 13 min, docs/fidelity.md); a shorter mpc.horizon builds faster"
+        )
     return (
         f"warning: mpc.horizon = {cfg.mpc.horizon}: this build will take about "
-        f"{seconds / 60:.0f} min ({laws} axis law(s), ~{S_PER_HORIZON_STEP:g} s per horizon "
+        f"{seconds / 60:.0f} min ({len(laws)} axis law(s), ~{S_PER_HORIZON_STEP:g} s per horizon "
         "step and law on a 2-core machine, and up to ~1 GB of memory at horizon 60); a "
         "shorter mpc.horizon builds faster"
     )
