@@ -59,8 +59,13 @@ def keeps_limits(cfg: config.Config) -> None:
     for axis, c in cfg.cueing.items():
         assert c.model in keys.MODELS
         for name in ("braking_time_s", "reference_limit", "braking_decel",
-                     "velocity_time_constant_s"):  # fmt: skip
-            degrees = axis == "yaw" and name in ("reference_limit", "braking_decel")
+                     "velocity_time_constant_s", "reference_decay", "reference_trend_s",
+                     "reference_rate_limit", "reference_rate_filter_s"):  # fmt: skip
+            degrees = axis == "yaw" and name in (
+                "reference_limit",
+                "braking_decel",
+                "reference_rate_limit",
+            )
             within(getattr(c, name), keys.CUEING_COMMON[name], f"cueing.{axis}.{name}", degrees)
         within(c.tilt_braking_time_s, keys.CUEING_TILT["tilt_braking_time_s"], axis)
         within(c.tilt_braking_decel_rad_s2, keys.CUEING_TILT["tilt_braking_decel"], axis, True)
