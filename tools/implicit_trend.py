@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import time
 from dataclasses import dataclass
 
@@ -30,7 +29,7 @@ from mca_server import _core, config
 from mca_server.config import Config
 from mca_server.drives import library
 from mca_server.fidelity import evaluate, metrics
-from mca_server.fidelity.baselines import _axis_tables
+from mca_server.fidelity.baselines import ReferenceRate, _axis_tables
 from mca_server.offline.problem import MpQp, build_problem
 from mca_server.offline.qp import QpSolver
 from mca_server.offline.table_builder import cached_table_path
@@ -51,30 +50,20 @@ class TrendLaw:
     def __init__(self, cfg: Config, tables: dict[str, AxisTable]) -> None:
         self.tables = tables
         dt_s = 1.0 / cfg.engine.tick_rate_hz
-        self.dt_s = dt_s
-        self.qp: dict[str, tuple[MpQp, QpSolver, float]] = {}
+        self.qp: dict[str, tuple[MpQp, QpSolver, ReferenceRate]] = {}
         for axis in tables:
             cue = cfg.cueing[axis]
             if cue.reference_trend_s > 0.0:
                 p = build_problem(cfg, axis)
-                gain = -math.expm1(-dt_s / cue.reference_rate_filter_s)
-                self.qp[axis] = (p, QpSolver(p.H, p.A, tight=False), gain)
-        self.previous: dict[str, float] = {}
-        self.rate: dict[str, float] = {}
+                rate = ReferenceRate(dt_s, cue.reference_rate_filter_s)
+                self.qp[axis] = (p, QpSolver(p.H, p.A, tight=False), rate)
         self.infeasible = 0  # solves without a solution (any status but optimal)
-
-    def _rate(self, axis: str, reference: float, gain: float) -> float:
-        rate = self.rate.get(axis, 0.0)
-        if axis in self.previous:
-            rate += gain * ((reference - self.previous[axis]) / self.dt_s - rate)
-        self.previous[axis], self.rate[axis] = reference, rate
-        return rate
 
     def __call__(self, axis: str, theta: FloatArray) -> tuple[FloatArray, bool]:
         t = self.tables[axis]
         if axis in self.qp:
-            p, solver, gain = self.qp[axis]
-            rate = self._rate(axis, float(theta[-1]), gain)
+            p, solver, estimate = self.qp[axis]
+            rate = estimate.update(float(theta[-1]))
             full = np.append(theta, np.clip(rate, p.theta_min[-1], p.theta_max[-1]))
             res = solver.solve(p.F @ full + p.f, p.b + p.S @ full)
             if res.optimal:

@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -171,17 +172,28 @@ class Agreement:
     per_axis: dict[str, float] = field(default_factory=dict)
 
 
+class ReferenceRate:
+    """The core's estimate of the reference's rate, one tick at a time
+    (``cueing/reference_rate.rs``): the finite difference through a first-order low-pass of
+    time constant ``filter_s``, 0 at the first tick."""
+
+    def __init__(self, dt_s: float, filter_s: float) -> None:
+        self.dt_s = dt_s
+        self.gain = -math.expm1(-dt_s / filter_s)
+        self.previous: float | None = None
+        self.rate = 0.0
+
+    def update(self, reference: float) -> float:
+        if self.previous is not None:
+            self.rate += self.gain * ((reference - self.previous) / self.dt_s - self.rate)
+        self.previous = reference
+        return self.rate
+
+
 def reference_rate(reference: FloatArray, dt_s: float, filter_s: float) -> FloatArray:
-    """The core's estimate of the reference's rate, tick by tick (``cueing/reference_rate.rs``):
-    the finite difference through a first-order low-pass of time constant ``filter_s``, 0 at
-    the first tick."""
-    gain = -np.expm1(-dt_s / filter_s)
-    out = np.zeros(len(reference))
-    rate = 0.0
-    for k in range(1, len(reference)):
-        rate += gain * ((reference[k] - reference[k - 1]) / dt_s - rate)
-        out[k] = rate
-    return out
+    """``ReferenceRate`` over a whole reference sequence, tick by tick."""
+    estimate = ReferenceRate(dt_s, filter_s)
+    return np.array([estimate.update(float(r)) for r in reference], dtype=np.float64)
 
 
 def thetas_of_run(cfg: Config, vehicle: FloatArray, sim: FloatArray, axis: str) -> FloatArray:

@@ -53,16 +53,20 @@ def _law_s(p: MpQp, horizon: int) -> float:
     return S_PER_HORIZON_STEP * horizon
 
 
+def _estimate(cfg: Config) -> tuple[float, list[MpQp]]:
+    laws = _distinct_laws(cfg)
+    return sum(_law_s(p, cfg.mpc.horizon) for p in laws), laws
+
+
 def estimate_build_s(cfg: Config) -> tuple[float, int]:
     """(estimated build seconds, distinct axis laws) of ``cfg``'s table."""
-    laws = _distinct_laws(cfg)
-    return sum(_law_s(p, cfg.mpc.horizon) for p in laws), len(laws)
+    seconds, laws = _estimate(cfg)
+    return seconds, len(laws)
 
 
 def long_build_warning(cfg: Config) -> str | None:
     """One line announcing a build estimated to take more than ``LONG_BUILD_S``, or None."""
-    laws = _distinct_laws(cfg)
-    seconds = sum(_law_s(p, cfg.mpc.horizon) for p in laws)
+    seconds, laws = _estimate(cfg)
     if seconds <= LONG_BUILD_S:
         return None
     trend = [p.axis for p in laws if _has_trend(p.parameter_names)]

@@ -59,8 +59,9 @@ pub(super) struct Axis {
     /// What the linear DOF's park budget starts from (yaw: a rotation).
     lin_kind: DofKind,
     gravity_m_s2: f64,
-    /// The tracked reference's filtered rate (θ's last entry for a table with a trend).
-    reference_rate: ReferenceRate,
+    /// The tracked reference's filtered rate: θ's last entry, for a table with a trend
+    /// parameter only (None: nothing is estimated).
+    reference_rate: Option<ReferenceRate>,
 }
 
 fn soft(u: f64, l: &DofLimits) -> f64 {
@@ -126,9 +127,9 @@ impl Axis {
         self.tilt.map(|(s, _)| s).unwrap_or_default()
     }
 
-    /// The reference's filtered rate as of the last cue tick.
+    /// The reference's filtered rate as of the last cue tick (0 without a trend).
     pub(super) fn reference_rate(&self) -> f64 {
-        self.reference_rate.rate()
+        self.reference_rate.map_or(0.0, |r| r.rate())
     }
 
     /// Law accelerations (linear, tilt) and the table location, for `Mode::Cue`. An MPC
@@ -143,7 +144,10 @@ impl Axis {
         let (lin, tilt) = (self.lin, self.tilt_state());
         match &mut self.drive {
             Drive::Mpc(t) => {
-                let rate = self.reference_rate.update(reference);
+                let rate = self
+                    .reference_rate
+                    .as_mut()
+                    .map_or(0.0, |r| r.update(reference));
                 let (u, loc) = match law {
                     Some((axis, law)) => {
                         let theta = theta_of(t, lin, tilt, reference, rate);
@@ -176,8 +180,10 @@ impl Axis {
         dt_s: f64,
         law: Option<(usize, &mut (dyn FirstMove + 'a))>,
     ) -> AxisTick {
-        if !matches!(mode, Mode::Cue { .. }) {
-            self.reference_rate.reset();
+        // the rate is of the cue's reference: forgotten in every other mode
+        let cueing = matches!(mode, Mode::Cue { .. });
+        if let Some(r) = self.reference_rate.as_mut().filter(|_| !cueing) {
+            r.reset();
         }
         let (lin_law, tilt_law, loc) = match mode {
             Mode::Cue { ramp } => match self.drive {
@@ -293,6 +299,7 @@ pub(super) fn build_axis(
         (_, m) => m,
     };
     let mut tilt_sign = if i == SURGE { -1.0 } else { 1.0 };
+    let mut reference_rate = None;
     let drive = match model {
         AxisModel::Off => Drive::Off,
         AxisModel::Washout => {
@@ -337,6 +344,9 @@ pub(super) fn build_axis(
             if model == AxisModel::TwoDof {
                 tilt_sign = t.tilt_sign;
             }
+            if t.n_theta == want.0 + 1 {
+                reference_rate = Some(ReferenceRate::new(c.reference_rate_filter_s, dt_s));
+            }
             Drive::Mpc(Box::new(t.clone()))
         }
     };
@@ -353,6 +363,6 @@ pub(super) fn build_axis(
             DofKind::Linear
         },
         gravity_m_s2: cfg.mpc.gravity_m_s2,
-        reference_rate: ReferenceRate::new(c.reference_rate_filter_s, dt_s),
+        reference_rate,
     })
 }
