@@ -333,10 +333,10 @@ def test_a_build_with_a_trend_parameter_is_announced_as_the_long_build_it_is() -
     text = config.default_text() + "\n[cueing.sway]\nreference_trend_s = 0.2\n"
     trend = config.loads(text)
     seconds, laws = estimate_build_s(trend)
-    assert laws == 4 and seconds > 4 * 60  # a 6-D law at horizon 10: ~5 min at the least
+    assert laws == 4 and 90 < seconds < 180  # a 6-D law at horizon 10: ~80 s, 3 others ~40 s
     warning = long_build_warning(trend)
     assert warning is not None and "cueing.<sway>.reference_trend_s > 0" in warning
-    assert "at least 5 min" in warning and "docs/fidelity.md" in warning
+    assert "about 2 min" in warning and "docs/fidelity.md" in warning
     short = config.loads(text.replace("\nhorizon = 10 ", "\nhorizon = 2 "))
     assert long_build_warning(short) is None
 

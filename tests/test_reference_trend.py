@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from fidelity_helpers import fast_config
+from fidelity_helpers import fast_config, fast_trend_config
 from mca_server import config
 from mca_server.drives import scenarios
 from mca_server.fidelity import baselines, metrics
@@ -117,10 +117,7 @@ class RecordingLaw:
 
 @pytest.fixture(scope="module")
 def trend_cfg() -> config.Config:
-    text = config.default_text().replace("control_horizon = 2", "control_horizon = 1")
-    text = text.replace("\nhorizon = 10 ", "\nhorizon = 2 ")
-    text += "\n[cueing.surge]\nreference_trend_s = 0.3\n[cueing.sway]\nreference_trend_s = 0.2\n"
-    return config.loads(text, source="<fast trend config>")
+    return fast_trend_config()
 
 
 def _lane_change() -> np.ndarray:

@@ -37,6 +37,7 @@ __all__ = [
     "encode_platform_command",
     "monotonic_ns",
     "order_candidates",
+    "region_neighbours",
 ]
 
 __version__: str
@@ -106,6 +107,18 @@ def build_tree(
     leaf_offsets, leaf_regions, leaf_depths)``; seeded, the same on every machine.
     Malformed input raises ``InputError``."""
 
+def region_neighbours(
+    facets: NDArray[np.float64],
+    facet_offsets: NDArray[np.uint32],
+    vertices: NDArray[np.float64],
+    vertex_offsets: NDArray[np.uint32],
+    *,
+    tol: float,
+    threads: int,
+) -> tuple[NDArray[np.uint32], NDArray[np.uint32]]:
+    """Per facet row, the regions across it: ``(neighbour_offsets, neighbours)``
+    (``mca_core::offline::neighbours``; offline, GIL released)."""
+
 def order_candidates(
     facets: NDArray[np.float64],
     facet_offsets: NDArray[np.uint32],
@@ -170,6 +183,12 @@ class Table:
     ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_], NDArray[np.uint32]]:
         """Evaluate each row of ``thetas`` (k, n_theta): (u (k, n_u), region (k,),
         inside (k,), tests (k,)). GIL released."""
+    def walk_many(
+        self, axis: str, thetas: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_], NDArray[np.uint32]]:
+        """Locate the rows of ``thetas`` (k, n_theta) in order as one cue does: on a table
+        with neighbour lists each walks from the previous row's region (the first by the
+        tree); (u, region, inside, tests) as ``evaluate_many``. GIL released."""
 
 @final
 class Cueing:

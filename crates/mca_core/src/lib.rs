@@ -9,6 +9,7 @@
 //! | `table/` | load and validate `.mcat` files (docs/table-format.md); the array schema |
 //! | `index.rs` | the search index a table derives at load for the point location |
 //! | `locate.rs` | point location (tree descent) + affine law + fallback |
+//! | `walk.rs` | point location by walking from the last tick's region (tables with neighbours) |
 //! | `config.rs` | the online configuration carried in the table |
 //! | `braking.rs` | the seed's braking laws (table 2, eq. 14) |
 //! | `saturation.rs` | the bounds the command is clamped by |
@@ -48,6 +49,7 @@ pub mod table;
 #[cfg(test)]
 mod test_tables;
 pub mod transition;
+pub mod walk;
 pub mod washout;
 
 pub use error::CoreError;

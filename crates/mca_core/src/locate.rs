@@ -197,7 +197,7 @@ impl AxisTable {
     /// Whether θ lies inside the parameter box (then the trailing box facets of every
     /// region hold and are not tested).
     #[inline(always)]
-    fn in_box(&self, theta: &[f64]) -> bool {
+    pub(crate) fn in_box(&self, theta: &[f64]) -> bool {
         theta
             .iter()
             .zip(self.theta_min.iter().zip(&self.theta_max))

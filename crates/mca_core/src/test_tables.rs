@@ -101,6 +101,8 @@ fn synth_axis(name: &str, lo: &[f64], hi: &[f64], law: &[f64]) -> AxisTable {
         leaf_facet_skip: [].into(),
         leaf_entries: [].into(),
         region_first_rows: [].into(),
+        neighbour_offsets: [].into(),
+        neighbours: [].into(),
     };
     axis.derive_index();
     axis

@@ -38,6 +38,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(bounds::axis_bounds, m)?)?;
     m.add_function(wrap_pyfunction!(tree::build_tree, m)?)?;
     m.add_function(wrap_pyfunction!(tree::order_candidates, m)?)?;
+    m.add_function(wrap_pyfunction!(tree::region_neighbours, m)?)?;
     m.add_class::<bounds::PyDofBounds>()?;
     m.add_class::<table::PyTable>()?;
     m.add_class::<cueing::PyCueing>()?;

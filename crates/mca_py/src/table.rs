@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use mca_core::table::{AxisTable, Table};
+use mca_core::walk::WalkState;
 use numpy::ndarray::Array2;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -129,18 +130,54 @@ impl PyTable {
 
     /// Evaluate every row of `thetas` (k, n_theta): (u (k, n_u), region (k,), inside (k,),
     /// tests (k,)). GIL released; no clamping.
-    #[allow(clippy::type_complexity)]
     fn evaluate_many<'py>(
         &self,
         py: Python<'py>,
         axis: &str,
         thetas: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray1<i64>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray1<u32>>,
-    )> {
+    ) -> PyResult<ManyArrays<'py>> {
+        self.many(py, axis, thetas, false)
+    }
+
+    /// Locate every row of `thetas` (k, n_theta) in order as the core's cue does, walking
+    /// from the previous row's region on a table with neighbour lists (`walk.rs`; the first
+    /// row by the tree): (u (k, n_u), region (k,), inside (k,), tests (k,)). GIL released.
+    fn walk_many<'py>(
+        &self,
+        py: Python<'py>,
+        axis: &str,
+        thetas: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<ManyArrays<'py>> {
+        self.many(py, axis, thetas, true)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Table(path={:?}, axes={:?}, config_hash={:?})",
+            self.path.display().to_string(),
+            self.axes(),
+            &self.table.config_hash_hex()[..12]
+        )
+    }
+}
+
+/// The rows of `evaluate_many` / `walk_many`.
+type ManyArrays<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<u32>>,
+);
+
+impl PyTable {
+    /// Every row of `thetas` through the tree (`walk = false`) or the walk of one cue.
+    fn many<'py>(
+        &self,
+        py: Python<'py>,
+        axis: &str,
+        thetas: PyReadonlyArray2<'py, f64>,
+        walk: bool,
+    ) -> PyResult<ManyArrays<'py>> {
         let a = self.axis(axis)?;
         let n = a.n_theta;
         let shape = thetas.shape();
@@ -159,8 +196,13 @@ impl PyTable {
             let mut region = Vec::with_capacity(k);
             let mut inside = Vec::with_capacity(k);
             let mut tests = Vec::with_capacity(k);
+            let mut state = WalkState::default();
             for (row, out) in flat.chunks_exact(n).zip(u.chunks_exact_mut(m)) {
-                let loc = a.evaluate_into(row, out);
+                let loc = if walk {
+                    a.evaluate_walk(row, &mut state, out)
+                } else {
+                    a.evaluate_into(row, out)
+                };
                 region.push(i64::from(loc.region));
                 inside.push(loc.inside);
                 tests.push(loc.tests);
@@ -174,15 +216,6 @@ impl PyTable {
             PyArray1::from_vec(py, inside),
             PyArray1::from_vec(py, tests),
         ))
-    }
-
-    fn __repr__(&self) -> String {
-        format!(
-            "Table(path={:?}, axes={:?}, config_hash={:?})",
-            self.path.display().to_string(),
-            self.axes(),
-            &self.table.config_hash_hex()[..12]
-        )
     }
 }
 

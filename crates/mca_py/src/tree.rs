@@ -1,7 +1,9 @@
-//! `_core.build_tree` and `_core.order_candidates`: the offline tree builder of
-//! `mca_core::offline::tree_build` and the candidate order of
-//! `mca_core::offline::tree_order`, GIL released.
+//! `_core.build_tree`, `_core.order_candidates` and `_core.region_neighbours`: the offline
+//! tree builder of `mca_core::offline::tree_build`, the candidate order of
+//! `mca_core::offline::tree_order` and the walk's adjacency of
+//! `mca_core::offline::neighbours`, GIL released.
 
+use mca_core::offline::neighbours::{region_neighbours as neighbours, NeighbourInput};
 use mca_core::offline::tree_build::{build_tree as build, TreeInput, TreeParams};
 use mca_core::offline::tree_order::{order_candidates as order, OrderInput};
 use numpy::{
@@ -139,5 +141,42 @@ pub fn order_candidates<'py>(
         PyArray1::from_vec(py, o.leaf_regions),
         PyArray1::from_vec(py, o.hits),
         PyArray1::from_vec(py, o.rejects),
+    ))
+}
+
+/// `(neighbour_offsets [n_rows + 1], neighbours)` as numpy arrays.
+type NeighbourArrays<'py> = (Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>);
+
+/// Per facet row, the regions across it (`mca_core::offline::neighbours`).
+#[pyfunction]
+#[pyo3(signature = (facets, facet_offsets, vertices, vertex_offsets, *, tol, threads))]
+pub fn region_neighbours<'py>(
+    py: Python<'py>,
+    facets: PyReadonlyArray2<'py, f64>,
+    facet_offsets: PyReadonlyArray1<'py, u32>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    vertex_offsets: PyReadonlyArray1<'py, u32>,
+    tol: f64,
+    threads: usize,
+) -> PyResult<NeighbourArrays<'py>> {
+    let width = facets.shape()[1];
+    if width < 2 || vertices.shape()[1] != width - 1 {
+        return Err(input(format!(
+            "region_neighbours: facets have {width} columns, vertices {}: need n + 1 and n",
+            vertices.shape()[1]
+        )));
+    }
+    let what = |name: &str| format!("region_neighbours: {name}");
+    let x = NeighbourInput {
+        n_theta: width - 1,
+        facets: contiguous(&what("facets"), &facets)?,
+        facet_offsets: contiguous(&what("facet_offsets"), &facet_offsets)?,
+        vertices: contiguous(&what("vertices"), &vertices)?,
+        vertex_offsets: contiguous(&what("vertex_offsets"), &vertex_offsets)?,
+    };
+    let nb = py.detach(|| neighbours(&x, tol, threads)).map_err(to_py)?;
+    Ok((
+        PyArray1::from_vec(py, nb.offsets),
+        PyArray1::from_vec(py, nb.regions),
     ))
 }

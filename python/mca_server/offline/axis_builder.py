@@ -1,4 +1,5 @@
-"""Build the explicit law of one axis: problem → mp-QP → tree → verification → AxisTable."""
+"""Build the explicit law of one axis: problem → mp-QP → tree (+ the walk's neighbour lists
+for a table with a trend parameter) → verification → AxisTable."""
 
 from __future__ import annotations
 
@@ -10,7 +11,13 @@ from mca_server.config import Config
 from mca_server.offline.mpqp import solve_mpqp
 from mca_server.offline.problem import build_problem
 from mca_server.offline.reference_solves import start_references
-from mca_server.offline.tree import build_tree, order_for_queries
+from mca_server.offline.tree import (
+    BIG_DUP_LIMIT,
+    WALK_BIG_DUP_LIMIT,
+    build_tree,
+    neighbour_lists,
+    order_for_queries,
+)
 from mca_server.offline.verify import verify_table
 from mca_server.table.axis import AxisTable
 
@@ -51,7 +58,15 @@ def build_axis(
     facet_counts = [r.facets.shape[0] for r in regions]
     active_counts = [len(r.active) for r in regions]
     t1 = time.perf_counter()
-    tree = build_tree([r.facets for r in regions], [r.vertices for r in regions], seed=seed)
+    # a table with a trend parameter (6-D, 4-D) is located by the walk from the last tick's
+    # region (walk.rs); its tree only starts the walk, so it may stop at larger leaves
+    walks = cfg.cueing[axis].reference_trend_s > 0.0
+    tree = build_tree(
+        [r.facets for r in regions],
+        [r.vertices for r in regions],
+        seed=seed,
+        big_dup_limit=WALK_BIG_DUP_LIMIT if walks else BIG_DUP_LIMIT,
+    )
     # candidates and facets in the order that makes typical queries cheapest
     order = order_for_queries(
         tree,
@@ -63,6 +78,13 @@ def build_axis(
     )
     facets = [r.facets[k] for r, k in zip(regions, order.facet_order, strict=True)]
     t_tree = time.perf_counter() - t1
+    empty = np.zeros(0, dtype=np.uint32)
+    nb_offsets, nb = (
+        neighbour_lists(facets, [r.vertices for r in regions], threads=max(1, verify_workers))
+        if walks
+        else (empty, empty)
+    )
+    t_walk = time.perf_counter() - t1 - t_tree
     f64 = np.float64
     table = AxisTable(
         name=axis,
@@ -95,6 +117,8 @@ def build_axis(
         leaf_offsets=tree.leaf_offsets,
         leaf_regions=order.leaf_regions,
         leaf_facet_skip=order.leaf_facet_skip,
+        neighbour_offsets=nb_offsets,
+        neighbours=nb,
     )
     rep = verify_table(
         table,
@@ -114,6 +138,7 @@ def build_axis(
         "n_facets": int(sum(facet_counts)),
         "mpqp_time_s": t_mpqp,
         "tree_time_s": t_tree,
+        **({"neighbour_time_s": t_walk, "neighbour_entries": int(nb.shape[0])} if walks else {}),
         **{f"mpqp_{k}": v for k, v in sol.stats.items()},
         **rep.as_dict(),
         "build_time_s": time.perf_counter() - t0,

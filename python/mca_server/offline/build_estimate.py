@@ -8,10 +8,10 @@ docs/offline-cueing.md, "Build time"). The estimate is rough (a loaded machine t
 longer), but it tells 20 s from 4 minutes.
 
 A law with a trend parameter (``cueing.<axis>.reference_trend_s`` > 0: θ one dimension
-more) grows faster than linearly: its point-location tree copies the 6-D regions at every
-split. Measured (docs/fidelity.md, third study): horizon 5, ~70 s per law; horizon 10, not
-finished after 13 min. Such a law is estimated at ``S_PER_TREND_STEP2`` seconds per squared
-horizon step, a lower bound from the horizon-5 figure.
+more) grows faster than linearly: its mp-QP finds ~2.5 times the regions. Measured
+(docs/fidelity.md, third study; the walk's shallow tree and neighbour lists): horizon 10,
+74-83 s per law on 2 cores. Such a law is estimated at ``S_PER_TREND_STEP2`` seconds per
+squared horizon step.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ if TYPE_CHECKING:
 
 #: Seconds of build per horizon step and distinct axis law (reference machine).
 S_PER_HORIZON_STEP = 1.3
-#: Seconds of build per squared horizon step of a law with a trend parameter (at least).
-S_PER_TREND_STEP2 = 2.9
+#: Seconds of build per squared horizon step of a law with a trend parameter.
+S_PER_TREND_STEP2 = 0.8
 #: Builds estimated to take longer than this (seconds) are announced.
 LONG_BUILD_S = 60.0
 
@@ -73,9 +73,9 @@ def long_build_warning(cfg: Config) -> str | None:
     if trend:
         return (
             f"warning: cueing.<{'|'.join(trend)}>.reference_trend_s > 0 at mpc.horizon = "
-            f"{cfg.mpc.horizon}: this build will take at least {seconds / 60:.0f} min (a trend "
-            "adds the reference's rate to θ; measured: horizon 5 ~70 s per law, horizon 10 "
-            "not finished after 13 min, docs/fidelity.md); a shorter mpc.horizon builds faster"
+            f"{cfg.mpc.horizon}: this build will take about {seconds / 60:.0f} min (a trend "
+            "adds the reference's rate to θ; measured: ~80 s per trend law at horizon 10 on 2 "
+            "cores, docs/fidelity.md); a shorter mpc.horizon builds faster"
         )
     return (
         f"warning: mpc.horizon = {cfg.mpc.horizon}: this build will take about "

@@ -24,6 +24,7 @@ from mca_server.offline.qp import LpCounter, chebyshev_ball, solve_lp
 F64 = NDArray[np.float64]
 
 VERT_TOL = 1e-8  # a vertex lies on a hyperplane if within this distance
+DUP_DECIMALS = 10  # rows [g, w] equal when rounded to this many decimals are one halfspace
 
 
 def _unique_rows(v: F64) -> F64:
@@ -116,15 +117,33 @@ Ball = tuple[F64, float] | None
 """Chebyshev centre and radius (``qp.chebyshev_ball``), None if the LP found none."""
 
 
+def _distinct_rows(g: F64, w: F64) -> NDArray[np.int64]:
+    """The rows of ``g t ≤ w`` that are not a repeat of an earlier row (a constraint that
+    appears twice, e.g. at two steps of the horizon, is one halfspace): their indices."""
+    key = np.round(np.hstack([g, w[:, None]]), DUP_DECIMALS) + 0.0
+    _, first = np.unique(key, axis=0, return_index=True)
+    return np.sort(first)
+
+
 def facets_of(g: F64, w: F64, centre: F64) -> FacetResult:
-    """The facets of {t : g t ≤ w} around its Chebyshev centre (qhull, LPs as fallback)."""
+    """The facets of {t : g t ≤ w} around its Chebyshev centre (qhull, LPs as fallback).
+    Repeated rows are one halfspace: only the first of them can be a facet (the LP test of
+    one copy would find it redundant because of the other, and drop every copy)."""
     lp0 = LpCounter.lps
-    res = _facets_1d(g, w) if g.shape[1] == 1 else _facets_by_vertices(g, w, centre)
+    keep = _distinct_rows(g, w)
+    gk, wk = g[keep], w[keep]
+    res = _facets_1d(gk, wk) if g.shape[1] == 1 else _facets_by_vertices(gk, wk, centre)
+    failed = res is None
     if res is None:
-        mask, fcent = _facets_by_lp(g, w)
-        return mask, fcent, None, True, LpCounter.lps - lp0
-    mask, fcent, verts = res
-    return mask, fcent, verts, False, 0
+        mask_k, fcent_k = _facets_by_lp(gk, wk)
+        verts = None
+    else:
+        mask_k, fcent_k, verts = res
+    mask = np.zeros(g.shape[0], dtype=bool)
+    mask[keep] = mask_k
+    fcent = np.zeros_like(g)
+    fcent[keep] = fcent_k
+    return mask, fcent, verts, failed, LpCounter.lps - lp0 if failed else 0
 
 
 def ball_and_facets(g: F64, w: F64, ball: Ball | None) -> tuple[Ball, FacetResult | None, int]:

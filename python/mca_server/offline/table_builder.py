@@ -183,9 +183,12 @@ def _cache_problem(path: Path, cfg: Config) -> str | None:
         return f"config hash {header.config_hash} != {cfg.hash}"
     if header.producer != table_io.producer_name():
         return f"written by {header.producer}, this is {table_io.producer_name()}"
-    if header.format_minor < table_io.FORMAT_MINOR:  # e.g. 1.0: no cell masks, older tree
-        old, new = f"{header.format_major}.{header.format_minor}", f"1.{table_io.FORMAT_MINOR}"
+    if header.format_minor < table_io.BASE_MINOR:  # e.g. 1.0: no cell masks, older tree
+        old, new = f"{header.format_major}.{header.format_minor}", f"1.{table_io.BASE_MINOR}"
         return f"format {old} is older than {new}"
     if [a.name for a in axes] != table_axes(cfg):
         return f"axes {[a.name for a in axes]} != {table_axes(cfg)}"
+    for a in axes:
+        if cfg.cueing[a.name].reference_trend_s > 0.0 and a.neighbour_offsets.size == 0:
+            return f"axis '{a.name}' has no neighbour lists (built before format 1.2)"
     return None

@@ -22,7 +22,7 @@ on ``MASK_SAMPLES`` points); none of it changes an answer.
 
 Output: the flat arrays of ``docs/table-format.md`` (``tree_hyperplanes``, ``tree_children``,
 ``leaf_offsets``, ``leaf_regions``, ``leaf_facet_skip``) plus depth, node count and
-``max_tests``.
+``max_tests``; ``neighbour_lists`` gives the walk's ``neighbour_offsets``, ``neighbours``.
 """
 
 from __future__ import annotations
@@ -42,6 +42,14 @@ DUP_LIMIT = 1.5  # a split may list at most this times the node's regions on its
 BIG_NODE = 64  # or, at a node of more regions than this,
 BIG_DUP_LIMIT = 2.5  # this times
 MIN_SPLIT = 4  # nodes with fewer regions are leaves: ordered by hits, their first is the answer
+
+
+#: The split rule of a tree that only starts the walk (tables with neighbour lists): at
+#: ``BIG_DUP_LIMIT`` 2.5 a 6-D table's slivers are copied into most leaves and the tree does
+#: not finish in minutes; 1.5 stops at larger leaves, which the walk rarely scans.
+WALK_BIG_DUP_LIMIT = 1.5
+#: Distance within which a vertex is on a facet's hyperplane, for the neighbour lists.
+NEIGHBOUR_TOL = 1e-7
 
 
 @dataclass
@@ -105,6 +113,19 @@ def build_tree(
         max_tests=int((leaf_depth + leaf_facets.astype(np.int64)).max()),
         max_leaf_regions=int(sizes.max()),
     )
+
+
+def neighbour_lists(
+    facets: list[F64], vertices: list[F64 | None], *, threads: int = 1
+) -> tuple[NDArray[np.uint32], NDArray[np.uint32]]:
+    """Per facet row (regions' ``facets`` stacked in the table's order), the regions across
+    it: ``(neighbour_offsets, neighbours)`` (``mca_core::offline::neighbours``)."""
+    n = facets[0].shape[1] - 1
+    vlist = [v if v is not None else np.zeros((0, n)) for v in vertices]
+    offsets, regions = _core.region_neighbours(
+        *_stacked(facets, n + 1), *_stacked(vlist, n), tol=NEIGHBOUR_TOL, threads=threads
+    )
+    return offsets, regions
 
 
 def _stacked(blocks: list[F64], width: int) -> tuple[F64, NDArray[np.uint32]]:

@@ -41,10 +41,15 @@ ARRAY_FIELDS: tuple[tuple[str, str], ...] = (
     ("leaf_offsets", "u32"),
     ("leaf_regions", "u32"),
     ("leaf_facet_skip", "u64"),
+    ("neighbour_offsets", "u32"),
+    ("neighbours", "u32"),
 )
 
-#: Arrays a reader accepts as absent (added in format 1.1; empty when absent).
-OPTIONAL_ARRAYS: frozenset[str] = frozenset({"leaf_facet_skip"})
+#: Arrays a reader accepts as absent (empty when absent): ``leaf_facet_skip`` (format 1.1),
+#: the neighbour lists of the walk (1.2; written only when not empty).
+OPTIONAL_ARRAYS: frozenset[str] = frozenset({"leaf_facet_skip", "neighbour_offsets", "neighbours"})
+#: Optional arrays the writer leaves out when empty (the file then reads as format 1.1).
+WALK_ARRAYS: tuple[str, ...] = ("neighbour_offsets", "neighbours")
 
 
 def dot_rows(rows: F64, theta: F64) -> F64:
@@ -114,6 +119,10 @@ class AxisTable(MpQpArrays):
     # per leaf_regions entry: bit j = facet j of that candidate holds on the leaf's cell, so
     # the online scan may skip it for θ in the box (an optimisation; answers are the same)
     leaf_facet_skip: U64 = field(default_factory=lambda: np.zeros(0, dtype=np.uint64))
+    # per facet row, the regions across it (the core's walk, crates/mca_core/src/walk.rs);
+    # empty: the core locates with the tree alone
+    neighbour_offsets: U32 = field(default_factory=lambda: np.zeros(0, dtype=np.uint32))
+    neighbours: U32 = field(default_factory=lambda: np.zeros(0, dtype=np.uint32))
     extra: dict[str, Any] = field(default_factory=dict)  # tree_depth, max_tests, stats
 
     @property

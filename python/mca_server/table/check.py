@@ -54,6 +54,8 @@ def expected_shapes(counts: dict[str, int]) -> dict[str, tuple[int, ...]]:
         "leaf_offsets": (nl + 1,),
         "leaf_regions": (-1,),
         "leaf_facet_skip": (-1,),
+        "neighbour_offsets": (-1,),
+        "neighbours": (-1,),
     }
 
 
@@ -141,6 +143,7 @@ def check_axis(axis: AxisTable) -> None:
     _check_index(where, "leaf_regions", axis.leaf_regions, counts["n_regions"], "region")
     _check_tree(where, axis.tree_children, counts["n_nodes"], counts["n_leaves"])
     _check_skip(where, axis)
+    _check_neighbours(where, axis)
 
 
 def _check_fields(axis: AxisTable, where: str) -> None:
@@ -264,6 +267,24 @@ def tree_stats(axis: AxisTable) -> tuple[int, int]:
     offsets = axis.leaf_offsets.astype(np.int64)
     leaf_facets = cum[offsets[1:]] - cum[offsets[:-1]]
     return int(depths.max()), int((depths + leaf_facets).max())
+
+
+def _check_neighbours(where: str, axis: AxisTable) -> None:
+    """The neighbour lists are absent, or one list per facet row (offsets from 0, monotone,
+    ending at the list's length) naming regions in range (the core's check)."""
+    offsets, regions = axis.neighbour_offsets, axis.neighbours
+    if offsets.shape[0] == 0 and regions.shape[0] == 0:
+        return
+    rows = int(axis.facets.shape[0])
+    o = offsets.astype(np.int64)
+    if o.shape[0] != rows + 1 or o[0] != 0 or np.any(np.diff(o) < 0) or o[-1] != regions.shape[0]:
+        raise TableError(
+            f"{where}: array 'neighbour_offsets' must rise from 0 to {regions.shape[0]} in "
+            f"{rows + 1} entries (one list per facet row)"
+        )
+    n_regions = int(axis.region_facet_offsets.shape[0]) - 1
+    if regions.size and int(regions.max()) >= n_regions:
+        raise TableError(f"{where}: array 'neighbours' names a region >= {n_regions}")
 
 
 def _check_skip(where: str, axis: AxisTable) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 from mca_server.config import Config
 from mca_server.errors import TableError
 from mca_server.files import read_input
-from mca_server.table.axis import ARRAY_FIELDS, OPTIONAL_ARRAYS, AxisTable
+from mca_server.table.axis import ARRAY_FIELDS, OPTIONAL_ARRAYS, WALK_ARRAYS, AxisTable
 from mca_server.table.check import (
     DTYPES,
     check_axis,
@@ -36,7 +36,8 @@ from mca_server.version import __version__
 
 MAGIC = b"\x89MCAT\r\n\x1a"
 FORMAT_MAJOR = 1
-FORMAT_MINOR = 1
+FORMAT_MINOR = 2  # 1.2: the neighbour lists of the walk
+BASE_MINOR = 1  # a file without neighbour lists is written as 1.1 (the cell masks)
 # magic, format_major, format_minor, meta_len, payload_len, config_hash, producer
 HEADER = struct.Struct("<8sHHIQ32s16s")
 HEADER_LEN = HEADER.size  # 72
@@ -131,6 +132,8 @@ def encode(
         arrays = {}
         for name, dtype in ARRAY_FIELDS:
             arr = getattr(axis, name)
+            if name in WALK_ARRAYS and arr.size == 0:
+                continue
             payload.extend(b"\0" * (align8(len(payload)) - len(payload)))
             arrays[name] = {"offset": len(payload), "dtype": dtype, "shape": list(arr.shape)}
             payload.extend(arr.tobytes(order="C"))
@@ -142,10 +145,11 @@ def encode(
     except (TypeError, ValueError) as exc:
         raise TableError(f"cannot write the table metadata: {exc}") from None
     meta_raw = text.encode("utf-8")
+    walks = any(t.neighbour_offsets.size for t in tables)
     head = HEADER.pack(
         MAGIC,
         FORMAT_MAJOR,
-        FORMAT_MINOR,
+        FORMAT_MINOR if walks else BASE_MINOR,
         len(meta_raw),
         len(payload),
         raw_hash,

@@ -9,6 +9,7 @@ use crate::platform::DofState;
 use crate::saturation::{Bound, DofBounds};
 use crate::table::{AxisTable, Table};
 use crate::transition::{self, DofKind, ParkPlan};
+use crate::walk::WalkState;
 use crate::washout::{WashoutAxis, WashoutKind};
 use crate::CoreError;
 
@@ -62,6 +63,9 @@ pub(super) struct Axis {
     /// The tracked reference's filtered rate: θ's last entry, for a table with a trend
     /// parameter only (None: nothing is estimated).
     reference_rate: Option<ReferenceRate>,
+    /// Where the last point location of the cue ended (a table with neighbour lists walks
+    /// from it: `walk.rs`); reset outside the cue.
+    pub(super) walk: WalkState,
 }
 
 fn soft(u: f64, l: &DofLimits) -> f64 {
@@ -106,18 +110,19 @@ fn theta_of(t: &AxisTable, lin: DofState, tilt: DofState, reference: f64, rate: 
 }
 
 /// The explicit law of table `t` for the axis state `lin` (and `tilt`), `reference` and its
-/// `rate`: θ clamped into the box, then located; the first move `u` (its first `t.n_u`
-/// entries).
+/// `rate`: θ clamped into the box, then located (walking from `walk` on a table with
+/// neighbour lists, which it updates); the first move `u` (its first `t.n_u` entries).
 pub(super) fn mpc_law(
     t: &AxisTable,
     lin: DofState,
     tilt: DofState,
     reference: f64,
     rate: f64,
+    walk: &mut WalkState,
 ) -> ([f64; 2], Location) {
     let theta = theta_of(t, lin, tilt, reference, rate);
     let mut u = [0.0; 2];
-    let loc = t.evaluate_into(&theta[..t.n_theta], &mut u[..t.n_u]);
+    let loc = t.evaluate_walk(&theta[..t.n_theta], walk, &mut u[..t.n_u]);
     (u, loc)
 }
 
@@ -156,7 +161,7 @@ impl Axis {
                         (u, None)
                     }
                     None => {
-                        let (u, loc) = mpc_law(t, lin, tilt, reference, rate);
+                        let (u, loc) = mpc_law(t, lin, tilt, reference, rate, &mut self.walk);
                         (u, Some((loc.region, loc.inside)))
                     }
                 };
@@ -184,6 +189,9 @@ impl Axis {
         let cueing = matches!(mode, Mode::Cue { .. });
         if let Some(r) = self.reference_rate.as_mut().filter(|_| !cueing) {
             r.reset();
+        }
+        if !cueing {
+            self.walk.reset();
         }
         let (lin_law, tilt_law, loc) = match mode {
             Mode::Cue { ramp } => match self.drive {
@@ -364,5 +372,6 @@ pub(super) fn build_axis(
         },
         gravity_m_s2: cfg.mpc.gravity_m_s2,
         reference_rate,
+        walk: WalkState::default(),
     })
 }

@@ -240,7 +240,9 @@ impl Cueing {
         for (axis, &reference) in self.axes.iter().zip(&refs) {
             if let Drive::Mpc(t) = &axis.drive {
                 let rate = axis.reference_rate();
-                std::hint::black_box(mpc_law(t, axis.lin, axis.tilt_state(), reference, rate));
+                let mut walk = axis.walk; // a copy: warming changes nothing
+                let law = mpc_law(t, axis.lin, axis.tilt_state(), reference, rate, &mut walk);
+                std::hint::black_box(law);
             }
         }
     }

@@ -44,9 +44,18 @@ const fn required(name: &'static str, dtype: &'static str) -> ArraySpec {
     }
 }
 
-/// Every array of an axis, in file order; `leaf_facet_skip` (format 1.1) may be absent.
+const fn optional(name: &'static str, dtype: &'static str) -> ArraySpec {
+    ArraySpec {
+        name,
+        dtype,
+        required: false,
+    }
+}
+
+/// Every array of an axis, in file order; `leaf_facet_skip` (format 1.1) and the neighbour
+/// lists (1.2) may be absent.
 /// Exported to Python as `_core.TABLE_ARRAYS` and tested against the Python reader's list.
-pub const TABLE_ARRAYS: [ArraySpec; 18] = [
+pub const TABLE_ARRAYS: [ArraySpec; 20] = [
     required("H", "f64"),
     required("F", "f64"),
     required("f", "f64"),
@@ -64,11 +73,9 @@ pub const TABLE_ARRAYS: [ArraySpec; 18] = [
     required("tree_children", "i32"),
     required("leaf_offsets", "u32"),
     required("leaf_regions", "u32"),
-    ArraySpec {
-        name: "leaf_facet_skip",
-        dtype: "u64",
-        required: false,
-    },
+    optional("leaf_facet_skip", "u64"),
+    optional("neighbour_offsets", "u32"),
+    optional("neighbours", "u32"),
 ];
 
 impl<'a> ArrayReader<'a> {
@@ -165,6 +172,15 @@ impl<'a> ArrayReader<'a> {
         }
         let raw = self.bytes(name, "u64", 8, &[None])?;
         Ok(words(raw, u64::from_le_bytes))
+    }
+
+    pub(super) fn optional_u32s(&self, name: &str) -> Result<Vec<u32>, CoreError> {
+        debug_assert!(TABLE_ARRAYS.iter().any(|a| a.name == name && !a.required));
+        if !self.arrays.contains_key(name) {
+            return Ok(Vec::new());
+        }
+        let raw = self.bytes(name, "u32", 4, &[None])?;
+        Ok(words(raw, u32::from_le_bytes))
     }
 
     pub(super) fn i32s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<i32>, CoreError> {

@@ -154,6 +154,12 @@ pub struct AxisTable {
     /// Per region, its facet row 0 (zeros without facets): a compact copy (48 B per region
     /// for n = 5) that the scan reads first, so it stays cached (derived at load).
     pub(crate) region_first_rows: Arc<[f64]>,
+    /// Per facet row, where its list in `neighbours` starts (`n_facets + 1` entries), or
+    /// empty: the table has no neighbour lists and the core locates with the tree alone
+    /// (format 1.2).
+    pub(crate) neighbour_offsets: Arc<[u32]>,
+    /// The regions across each facet row (`walk.rs`), the lists one after the other.
+    pub(crate) neighbours: Arc<[u32]>,
 }
 
 /// The axis's parametric QP `min ½zᵀHz + (Fθ+f)ᵀz  s.t.  Az ≤ b + Sθ` (row-major slices).
@@ -195,7 +201,7 @@ impl AxisTable {
         for e in earlier {
             share_fields!(e: region_facet_offsets, facets, laws, region_active_offsets, active,
                 tree_hyperplanes, tree_children, leaf_offsets, leaf_regions, box_facets_from,
-                leaf_facet_skip, leaf_entries, region_first_rows);
+                leaf_facet_skip, leaf_entries, region_first_rows, neighbour_offsets, neighbours);
         }
     }
 
@@ -286,6 +292,8 @@ impl AxisTable {
             leaf_regions: reader.u32s("leaf_regions", &[None])?.into(),
             box_facets_from: Arc::from([]),
             leaf_facet_skip: reader.optional_u64s("leaf_facet_skip")?.into(),
+            neighbour_offsets: reader.optional_u32s("neighbour_offsets")?.into(),
+            neighbours: reader.optional_u32s("neighbours")?.into(),
             leaf_entries: Arc::from([]),
             region_first_rows: Arc::from([]),
             name: meta.name.clone(),

@@ -1,5 +1,6 @@
 //! The structural checks of one axis that make the hot path panic-free (every index in
-//! range, offsets monotone, a proper binary tree rooted at node 0), and the tree statistics
+//! range, offsets monotone, neighbour lists in range, a proper binary tree rooted at node 0),
+//! and the tree statistics
 //! the metadata must match.
 
 use super::AxisTable;
@@ -68,7 +69,35 @@ impl AxisTable {
         self.check_index("active", &self.active, self.n_constraints)?;
         self.check_index("leaf_regions", &self.leaf_regions, self.n_regions())?;
         self.check_skip()?;
+        self.check_neighbours()?;
         self.check_tree()
+    }
+
+    /// The neighbour lists are absent, or one list per facet row with regions in range.
+    fn check_neighbours(&self) -> Result<(), CoreError> {
+        if self.neighbour_offsets.is_empty() && self.neighbours.is_empty() {
+            return Ok(());
+        }
+        let rows = self.facets.len() / (self.n_theta + 1);
+        if self.neighbour_offsets.len() != rows + 1 {
+            return Err(self.bad(
+                "neighbour_offsets",
+                format!(
+                    "{} entries, expected one per facet row plus one ({})",
+                    self.neighbour_offsets.len(),
+                    rows + 1
+                ),
+            ));
+        }
+        let n = self.neighbours.len();
+        self.check_offsets(
+            "neighbour_offsets",
+            &self.neighbour_offsets,
+            "neighbours",
+            n,
+            false,
+        )?;
+        self.check_index("neighbours", &self.neighbours, self.n_regions())
     }
 
     /// `leaf_facet_skip` is empty or one mask per `leaf_regions` entry, each naming only

@@ -1,0 +1,178 @@
+"""The walk point location (crates/mca_core/src/walk.rs) of tables with a trend parameter:
+their neighbour lists, the regions the walk finds against the tree's, the cue it gives, and
+the readers' checks of the lists."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fidelity_helpers import fast_config, fast_trend_config
+from mca_server import _core
+from mca_server.drives import scenarios
+from mca_server.errors import TableError
+from mca_server.fidelity import baselines
+from mca_server.offline.table_builder import cached_table_path
+from mca_server.online.cue import cue
+from mca_server.table import Table
+from mca_server.table import file_format as table_io
+from mca_server.table.axis import AxisTable
+
+WALK_AXES = ("surge", "sway")
+
+
+@pytest.fixture(scope="module")
+def trend_path():  # type: ignore[no-untyped-def]
+    return cached_table_path(fast_trend_config())
+
+
+def _lane_change() -> np.ndarray:
+    d = scenarios.drive("double_lane_change")
+    d = d[(d[:, 0] >= 2.0) & (d[:, 0] <= 8.0)].copy()
+    d[:, 0] -= d[0, 0]
+    return d
+
+
+def _holds(axis: AxisTable, region: int, theta: np.ndarray, tol: float = 1e-9) -> bool:
+    rows = axis.region_facets(region)
+    return bool(np.max(rows[:, :-1] @ theta - rows[:, -1]) <= tol)
+
+
+def test_a_trend_table_has_neighbour_lists_and_a_plain_one_has_none(trend_path) -> None:
+    header, _, axes = table_io.read(trend_path)
+    assert header.format_minor == table_io.FORMAT_MINOR == 2
+    by_name = {a.name: a for a in axes}
+    for name in WALK_AXES:
+        a = by_name[name]
+        assert a.n_theta == 6
+        assert a.neighbour_offsets.shape[0] == a.facets.shape[0] + 1
+        assert a.neighbours.shape[0] > 0
+    assert by_name["heave"].neighbour_offsets.shape[0] == 0  # no trend there
+    plain_header, _, plain = table_io.read(cached_table_path(fast_config()))
+    assert plain_header.format_minor == table_io.BASE_MINOR == 1
+    assert all(a.neighbour_offsets.shape[0] == 0 for a in plain)
+
+
+def _jumpy_sequence(axis: AxisTable, n: int, seed: int) -> np.ndarray:
+    """θ in the box moving by steps from 0.1 % to 100 % of the box, seeded."""
+    rng = np.random.default_rng(seed)
+    lo, hi = axis.theta_min, axis.theta_max
+    half = 0.5 * (hi - lo)
+    theta = 0.5 * (hi + lo)
+    out = np.empty((n, axis.n_theta))
+    for k in range(n):
+        scale = 10.0 ** rng.uniform(-3.0, 0.0)
+        theta = np.clip(theta + scale * half * rng.uniform(-1.0, 1.0, axis.n_theta), lo, hi)
+        out[k] = theta
+    return out
+
+
+@pytest.mark.parametrize("name", WALK_AXES)
+def test_the_walk_finds_a_region_of_theta_wherever_the_tree_does(trend_path, name: str) -> None:
+    cfg = fast_trend_config()
+    table = Table.load(trend_path)
+    axis = table.axis(name)
+    core = _core.Table(str(trend_path))
+    veh = _lane_change()
+    sim = cue(cfg, veh, algorithm="mpc")
+    drive = baselines.thetas_of_run(cfg, veh, sim, name)
+    for thetas in (drive, _jumpy_sequence(axis, 3000, seed=7)):
+        thetas = np.ascontiguousarray(thetas)
+        u_walk, r_walk, in_walk, _ = core.walk_many(name, thetas)
+        u_tree, _, in_tree, _ = core.evaluate_many(name, thetas)
+        assert np.array_equal(in_walk, in_tree)
+        assert in_walk.sum() > 0.5 * len(thetas)
+        for k in np.flatnonzero(in_walk):
+            assert _holds(axis, int(r_walk[k]), thetas[k]), k
+        # where both find θ inside, regions may differ only on a shared boundary, where the
+        # law is continuous
+        scale = 1.0 + np.abs(u_tree[in_tree]).max()
+        assert np.abs(u_walk[in_walk] - u_tree[in_tree]).max() <= 1e-7 * scale
+        assert np.all(np.isfinite(u_walk))
+
+
+def test_the_walk_tests_fewer_facets_than_the_tree_along_a_drive(trend_path) -> None:
+    cfg = fast_trend_config()
+    core = _core.Table(str(trend_path))
+    veh = _lane_change()
+    sim = cue(cfg, veh, algorithm="mpc")
+    for name in WALK_AXES:
+        thetas = np.ascontiguousarray(baselines.thetas_of_run(cfg, veh, sim, name))
+        walk_tests = core.walk_many(name, thetas)[3].astype(np.int64)
+        tree_tests = core.evaluate_many(name, thetas)[3].astype(np.int64)
+        # exact counts of hyperplane tests (no timing): the walk tests one region per tick
+        # where the last one still holds θ
+        assert walk_tests.mean() < tree_tests.mean(), name
+
+
+def test_the_cue_with_the_walk_is_the_cue_of_the_tree(trend_path, tmp_path) -> None:
+    cfg = fast_trend_config()
+    header, config_dict, axes = table_io.read(trend_path)
+    no_lists = [
+        dataclasses.replace(
+            a,
+            neighbour_offsets=np.zeros(0, dtype=np.uint32),
+            neighbours=np.zeros(0, dtype=np.uint32),
+        )
+        for a in axes
+    ]
+    tree_only = tmp_path / "tree_only.mcat"
+    tree_only.write_bytes(table_io.encode(no_lists, config_dict, header.config_hash))
+    veh = _lane_change()
+    walked = cue(cfg, veh, algorithm="mpc")
+    treed = _core.Cueing(str(tree_only), "mpc", tick_rate_hz=cfg.engine.tick_rate_hz).run(
+        np.ascontiguousarray(veh)
+    )
+    assert walked.shape == treed.shape
+    assert np.abs(walked - treed).max() <= 1e-9 * (1.0 + np.abs(treed).max())
+
+
+def _with_bad_neighbour(trend_path, value: int) -> list[AxisTable]:  # type: ignore[no-untyped-def]
+    _, _, axes = table_io.read(trend_path)
+    out = []
+    for a in axes:
+        if a.neighbours.shape[0]:
+            bad = a.neighbours.copy()
+            bad[0] = value
+            a = dataclasses.replace(a, neighbours=bad)
+        out.append(a)
+    return out
+
+
+def test_neighbour_lists_out_of_range_are_refused_by_both_readers(trend_path, tmp_path) -> None:
+    header, config_dict, axes = table_io.read(trend_path)
+    n_regions = axes[0].region_facet_offsets.shape[0] - 1
+    bad = _with_bad_neighbour(trend_path, n_regions)
+    with pytest.raises(TableError, match="neighbours"):
+        table_io.encode(bad, config_dict, header.config_hash)
+    # the Rust reader, on the bytes the Python writer would not produce: the lists' first
+    # entry patched in the payload (CRC recomputed)
+    from table_bytes import pack, parts
+
+    raw_hash, producer, meta, payload = parts(trend_path.read_bytes())
+    spec = meta["axes"][0]["arrays"]["neighbours"]
+    at = spec["offset"]
+    patched = payload[:at] + int(n_regions).to_bytes(4, "little") + payload[at + 4 :]
+    path = tmp_path / "bad_neighbours.mcat"
+    path.write_bytes(pack(raw_hash, producer, meta, patched))
+    with pytest.raises(Exception, match="neighbours"):
+        _core.Table(str(path))
+    with pytest.raises(TableError, match="neighbours"):
+        table_io.read(path)
+
+
+def test_the_trend_example_is_the_default_with_a_trend_on_surge_and_sway() -> None:
+    from pathlib import Path
+
+    from mca_server import config
+    from mca_server.offline.build_estimate import long_build_warning
+
+    cfg = config.load(Path(__file__).resolve().parents[1] / "examples" / "trend.toml")
+    base = config.default()
+    assert [cfg.cueing[a].reference_trend_s for a in WALK_AXES] == [0.3, 0.2]
+    assert cfg.cueing["sway"].reference_decay == 0.9
+    assert (cfg.translation, cfg.rotation, cfg.mpc) == (base.translation, base.rotation, base.mpc)
+    warning = long_build_warning(cfg)
+    assert warning is not None and "about 3 min" in warning
