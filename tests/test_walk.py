@@ -12,9 +12,10 @@ import pytest
 from fidelity_helpers import fast_config, fast_trend_config
 from mca_server import _core
 from mca_server.drives import scenarios
-from mca_server.errors import TableError
+from mca_server.errors import BuildError, TableError
 from mca_server.fidelity import baselines
 from mca_server.offline.table_builder import cached_table_path
+from mca_server.offline.verify_walk import jumpy_sequence, verify_walk
 from mca_server.online.cue import cue
 from mca_server.table import Table
 from mca_server.table import file_format as table_io
@@ -55,20 +56,6 @@ def test_a_trend_table_has_neighbour_lists_and_a_plain_one_has_none(trend_path) 
     assert all(a.neighbour_offsets.shape[0] == 0 for a in plain)
 
 
-def _jumpy_sequence(axis: AxisTable, n: int, seed: int) -> np.ndarray:
-    """θ in the box moving by steps from 0.1 % to 100 % of the box, seeded."""
-    rng = np.random.default_rng(seed)
-    lo, hi = axis.theta_min, axis.theta_max
-    half = 0.5 * (hi - lo)
-    theta = 0.5 * (hi + lo)
-    out = np.empty((n, axis.n_theta))
-    for k in range(n):
-        scale = 10.0 ** rng.uniform(-3.0, 0.0)
-        theta = np.clip(theta + scale * half * rng.uniform(-1.0, 1.0, axis.n_theta), lo, hi)
-        out[k] = theta
-    return out
-
-
 @pytest.mark.parametrize("name", WALK_AXES)
 def test_the_walk_finds_a_region_of_theta_wherever_the_tree_does(trend_path, name: str) -> None:
     cfg = fast_trend_config()
@@ -78,7 +65,7 @@ def test_the_walk_finds_a_region_of_theta_wherever_the_tree_does(trend_path, nam
     veh = _lane_change()
     sim = cue(cfg, veh, algorithm="mpc")
     drive = baselines.thetas_of_run(cfg, veh, sim, name)
-    for thetas in (drive, _jumpy_sequence(axis, 3000, seed=7)):
+    for thetas in (drive, jumpy_sequence(axis, 3000, seed=7)):
         thetas = np.ascontiguousarray(thetas)
         u_walk, r_walk, in_walk, _ = core.walk_many(name, thetas)
         u_tree, _, in_tree, _ = core.evaluate_many(name, thetas)
@@ -176,3 +163,74 @@ def test_the_trend_example_is_the_default_with_a_trend_on_surge_and_sway() -> No
     assert (cfg.translation, cfg.rotation, cfg.mpc) == (base.translation, base.rotation, base.mpc)
     warning = long_build_warning(cfg)
     assert warning is not None and "about 3 min" in warning
+
+
+def _cut_lists(axis: AxisTable, facets: int) -> AxisTable:
+    """``axis`` with nobody listed across its ``facets`` busiest facet rows."""
+    counts = np.diff(axis.neighbour_offsets.astype(np.int64))
+    cut = np.zeros(counts.shape[0], dtype=bool)
+    cut[np.argsort(counts)[-facets:]] = True
+    return dataclasses.replace(
+        axis,
+        neighbours=axis.neighbours[np.repeat(~cut, counts)],
+        neighbour_offsets=np.concatenate([[0], np.cumsum(counts * ~cut)]).astype(np.uint32),
+    )
+
+
+def _with_impostor(axis: AxisTable, region: int) -> AxisTable:
+    """``axis`` with a copy of ``region`` whose law is off by 1, listed before it in every
+    neighbour list and in no leaf: the walk enters it, the tree never answers it."""
+    impostor = axis.region_facet_offsets.shape[0] - 1
+    fo, ao, no = axis.region_facet_offsets, axis.region_active_offsets, axis.neighbour_offsets
+    lo, hi = int(fo[region]), int(fo[region + 1])
+    a_lo, a_hi = int(ao[region]), int(ao[region + 1])
+    lists: list[list[int]] = []
+    for k in range(axis.facets.shape[0]):
+        lists.append([])
+        for r in axis.neighbours[no[k] : no[k + 1]].tolist():
+            lists[-1] += [impostor, r] if r == region else [r]
+    lists += [list(lst) for lst in lists[lo:hi]]  # the impostor's own facets: region's lists
+    sizes = np.array([len(lst) for lst in lists], dtype=np.int64)
+    return dataclasses.replace(
+        axis,
+        facets=np.vstack([axis.facets, axis.facets[lo:hi]]),
+        region_facet_offsets=np.append(axis.region_facet_offsets, hi - lo + axis.facets.shape[0]),
+        laws=np.concatenate([axis.laws, axis.laws[region : region + 1] + 1.0]),
+        active=np.concatenate([axis.active, axis.active[a_lo:a_hi]]),
+        region_active_offsets=np.append(
+            axis.region_active_offsets, a_hi - a_lo + axis.active.shape[0]
+        ),
+        neighbours=np.array([r for lst in lists for r in lst], dtype=np.uint32),
+        neighbour_offsets=np.concatenate([[0], np.cumsum(sizes)]).astype(np.uint32),
+    )
+
+
+def test_the_builder_verifies_the_walk_on_the_file_before_it_replaces_the_target(
+    trend_path, tmp_path
+) -> None:
+    header, config_dict, axes = table_io.read(trend_path)
+    assert verify_walk(trend_path, axes) == 20_000 * len(WALK_AXES)
+    core = _core.Table(str(trend_path))
+    sway = next(a for a in axes if a.name == "sway")
+    thetas = np.ascontiguousarray(jumpy_sequence(sway, 20_000, 0))
+    regions = core.evaluate_many("sway", thetas)[1]
+    busiest = int(np.bincount(regions).argmax())
+    cfg = fast_trend_config()
+    import mca_server.offline.table_builder as tb
+
+    # lists that miss neighbours cost the walk tree searches, never an answer
+    cut = [_cut_lists(a, 200) if a.name == "sway" else a for a in axes]
+    cut_path = tmp_path / "cut.mcat"
+    cut_path.write_bytes(table_io.encode(cut, config_dict, header.config_hash))
+    assert verify_walk(cut_path, cut) == 20_000 * len(WALK_AXES)
+    cut_walk = _core.Table(str(cut_path)).walk_many("sway", thetas)
+    assert np.array_equal(cut_walk[2], core.evaluate_many("sway", thetas)[2])
+    # a region the walk enters but the tree never answers, with another law: refused, and
+    # nothing is written
+    bad = [_with_impostor(a, busiest) if a.name == "sway" else a for a in axes]
+    target = tmp_path / "t.mcat"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tb, "build_table", lambda *a, **k: bad)
+        with pytest.raises(BuildError, match="axis 'sway': walk verification failed"):
+            tb.build_to_file(cfg, target)
+    assert not target.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["cut.mcat"]

@@ -10,16 +10,18 @@
 //!    first, at `x`; of the regions listed across that facet, step into the one that holds
 //!    `x` (within `ENTER_TOL`) and reaches farthest along the segment (else the first
 //!    listed), and repeat;
-//! 3. a facet with nobody across is the feasible set's boundary: the feasible set is convex,
-//!    so θ lies outside it; the answer is the region where the segment left it
-//!    (`inside = false`: its law is extrapolated, as the tree's fallback region's is).
+//! 3. a facet with nobody across is (nearly always) the feasible set's boundary, and θ lies
+//!    outside the feasible set; the tree answers then (its fallback region, `inside =
+//!    false`), so that a list that misses a neighbour (two rows of one hyperplane rounded
+//!    apart) costs a tree search, never a wrong answer.
 //!
 //! Without a valid start (the first tick of a cue, after a non-finite θ, after a θ outside
-//! the box) or after `MAX_WALK_STEPS` steps, the tree answers (`AxisTable::locate`) and the
-//! walk starts from its region next time. The answer is a region that holds θ whenever one
-//! does, as the tree's; where θ lies on a boundary of several, both are right (the law is
-//! continuous there) but they may name different regions. Deterministic: the same θ
-//! sequence gives the same regions. Allocation-free.
+//! the box or the feasible set) or after `MAX_WALK_STEPS` steps, the tree answers
+//! (`AxisTable::evaluate_into`) and the walk starts from its region next time. The walk
+//! answers only with a region that holds θ, so it finds θ inside exactly where the tree
+//! does; where θ lies on a boundary of several regions both are right (the law is
+//! continuous there) but they may name different ones. Deterministic: the same θ sequence
+//! gives the same regions. Allocation-free.
 
 use crate::locate::{Location, INSIDE_TOL};
 use crate::table::AxisTable;
@@ -107,7 +109,8 @@ impl AxisTable {
         loc
     }
 
-    /// Steps 1–3 from `state` (valid, its point in its region); None after `MAX_WALK_STEPS`.
+    /// Steps 1–3 from `state` (valid, its point in its region): a region holding θ, or None
+    /// (a facet with nobody across, or `MAX_WALK_STEPS` steps) for the tree to answer.
     fn walk(&self, theta: &[f64], state: &mut WalkState, tests: &mut u32) -> Option<Location> {
         let n = self.n_theta;
         let w = n + 1;
@@ -163,12 +166,7 @@ impl AxisTable {
             let x = &x[..n];
             let across = self.neighbours_of(k);
             if across.is_empty() {
-                state.set(r, x);
-                return Some(Location {
-                    region: r as u32,
-                    inside: false,
-                    tests: *tests,
-                });
+                return None; // the feasible set's boundary, or a missed neighbour: the tree
             }
             r = self.entered(across, x, d, t_exit, tests);
             t_done = t_exit;
@@ -292,17 +290,24 @@ mod tests {
     }
 
     #[test]
-    fn beyond_the_feasible_set_the_walk_answers_the_region_it_leaves() {
+    fn beyond_the_feasible_set_the_tree_answers_and_the_next_walk_starts_from_it() {
         let t = walking_axis();
         let (mut state, mut u) = (WalkState::default(), vec![0.0; t.n_u]);
         t.evaluate_walk(&theta(&t, -0.5), &mut state, &mut u);
         // ref = 0.8 ref_lim lies beyond region 1's ref ≤ ref_lim/2, where nobody is across
-        let out = t.evaluate_walk(&theta(&t, 0.8), &mut state, &mut u);
-        assert_eq!((out.region, out.inside), (1, false));
-        assert!(u.iter().all(|x| x.is_finite()));
-        // the next tick walks from where the segment left: back inside region 1
+        let beyond = theta(&t, 0.8);
+        let out = t.evaluate_walk(&beyond, &mut state, &mut u);
+        let tree = t.locate(&beyond);
+        assert_eq!((out.region, out.inside), (tree.region, false));
+        assert!(out.tests > tree.tests); // the walk's tests, then the tree's
+        assert!(u.iter().all(|x| x.is_finite()) && !state.valid);
+        // back inside: the tree again (no start), then the walk from its region
         let back = t.evaluate_walk(&theta(&t, 0.3), &mut state, &mut u);
-        assert_eq!((back.region, back.inside), (1, true));
+        assert_eq!(
+            (back.region, back.inside, back.tests),
+            (1, true, t.locate(&theta(&t, 0.3)).tests)
+        );
+        assert!(state.valid);
     }
 
     #[test]

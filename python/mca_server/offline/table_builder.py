@@ -25,6 +25,7 @@ import numpy as np
 from mca_server.config import CUEING_AXES, Config
 from mca_server.errors import BuildError, TableError
 from mca_server.offline.problem import MpQp
+from mca_server.offline.verify_walk import verify_walk
 from mca_server.table import file_format as table_io
 from mca_server.table.axis import AxisTable
 
@@ -127,7 +128,8 @@ def build_to_file(
     on_axis: OnAxis | None = None,
     verify_workers: int = 1,
 ) -> list[AxisTable]:
-    """Build every axis and write the table file atomically (nothing is written on error)."""
+    """Build every axis and write the table file atomically (nothing is written on error;
+    the walk of the axes with neighbour lists is verified on the file before the rename)."""
     tables = build_table(
         cfg,
         progress=progress,
@@ -135,12 +137,20 @@ def build_to_file(
         on_axis=on_axis,
         verify_workers=verify_workers,
     )
-    write_atomic(path, table_io.write_bytes(tables, cfg))
+    walks = any(t.neighbour_offsets.size for t in tables)
+    write_atomic(
+        path,
+        table_io.write_bytes(tables, cfg),
+        check=(lambda tmp: verify_walk(tmp, tables)) if walks else None,
+    )
     return tables
 
 
-def write_atomic(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same directory and a rename."""
+def write_atomic(
+    path: str | Path, data: bytes, *, check: Callable[[Path], object] | None = None
+) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same directory and a rename;
+    ``check`` (if given) runs on the temporary file first and may raise to keep ``path``."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
@@ -149,6 +159,8 @@ def write_atomic(path: str | Path, data: bytes) -> None:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        if check is not None:
+            check(Path(tmp))
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
