@@ -46,9 +46,10 @@ MIN_SPLIT = 4  # nodes with fewer regions are leaves: ordered by hits, their fir
 
 #: The split rule of a tree that only starts the walk (tables with neighbour lists): at
 #: ``BIG_DUP_LIMIT`` 2.5 a 6-D table's slivers are copied into most leaves and the tree does
-#: not finish in minutes; 1.5 stops at larger leaves, which the walk rarely scans.
+#: not finish in minutes; 1.5 stops at larger leaves, searched only where the walk hands over.
 WALK_BIG_DUP_LIMIT = 1.5
-#: Distance within which a vertex is on a facet's hyperplane, for the neighbour lists.
+#: Tolerance of the neighbour lists: of a row matching another reversed, and of a vertex on
+#: a facet's hyperplane.
 NEIGHBOUR_TOL = 1e-7
 
 
