@@ -15,7 +15,7 @@ from mca_server.drives import scenarios
 from mca_server.errors import BuildError, TableError
 from mca_server.fidelity import baselines
 from mca_server.offline.table_builder import cached_table_path
-from mca_server.offline.verify_walk import jumpy_sequence, verify_walk
+from mca_server.offline.verify_walk import holds, jumpy_sequence, verify_walk
 from mca_server.online.cue import cue
 from mca_server.table import Table
 from mca_server.table import file_format as table_io
@@ -34,11 +34,6 @@ def _lane_change() -> np.ndarray:
     d = d[(d[:, 0] >= 2.0) & (d[:, 0] <= 8.0)].copy()
     d[:, 0] -= d[0, 0]
     return d
-
-
-def _holds(axis: AxisTable, region: int, theta: np.ndarray, tol: float = 1e-9) -> bool:
-    rows = axis.region_facets(region)
-    return bool(np.max(rows[:, :-1] @ theta - rows[:, -1]) <= tol)
 
 
 def test_a_trend_table_has_neighbour_lists_and_a_plain_one_has_none(trend_path) -> None:
@@ -72,7 +67,7 @@ def test_the_walk_finds_a_region_of_theta_wherever_the_tree_does(trend_path, nam
         assert np.array_equal(in_walk, in_tree)
         assert in_walk.sum() > 0.5 * len(thetas)
         for k in np.flatnonzero(in_walk):
-            assert _holds(axis, int(r_walk[k]), thetas[k]), k
+            assert holds(axis, int(r_walk[k]), thetas[k]), k
         # where both find θ inside, regions may differ only on a shared boundary, where the
         # law is continuous
         scale = 1.0 + np.abs(u_tree[in_tree]).max()

@@ -23,7 +23,7 @@
 //! continuous there) but they may name different ones. Deterministic: the same θ sequence
 //! gives the same regions. Allocation-free.
 
-use crate::locate::{Location, INSIDE_TOL};
+use crate::locate::{AnyTheta, Location, Theta, INSIDE_TOL};
 use crate::table::AxisTable;
 
 /// Largest θ the walk keeps a point of (larger tables use the tree alone).
@@ -54,14 +54,10 @@ impl WalkState {
     }
 }
 
-/// `a·x`, the row's first `x.len()` entries, summed left to right.
+/// `a·x` for a stored row, as the tree's search sums it (left to right).
 #[inline(always)]
 fn dot(row: &[f64], x: &[f64]) -> f64 {
-    let mut s = row[0] * x[0];
-    for i in 1..x.len() {
-        s += row[i] * x[i];
-    }
-    s
+    AnyTheta(x).dot(row)
 }
 
 impl AxisTable {

@@ -37,6 +37,12 @@ def jumpy_sequence(axis: AxisTable, n: int, seed: int) -> F64:
     return out
 
 
+def holds(axis: AxisTable, region: int, theta: F64) -> bool:
+    """Whether ``region`` of ``axis`` holds θ (every facet within ``INSIDE_TOL``)."""
+    rows = axis.region_facets(region)
+    return bool(np.max(rows[:, :-1] @ theta - rows[:, -1]) <= INSIDE_TOL)
+
+
 def verify_walk(path: Path, tables: list[AxisTable], *, seed: int = 0) -> int:
     """Walk every axis of ``path`` that has neighbour lists (the module's check); the θ
     checked. Raises ``BuildError`` naming the first θ that fails."""
@@ -50,14 +56,13 @@ def verify_walk(path: Path, tables: list[AxisTable], *, seed: int = 0) -> int:
         u_tree, _, in_tree, _ = core.evaluate_many(axis.name, thetas)
         scale = 1.0 + float(np.abs(u_tree).max())
         for k in range(thetas.shape[0]):
-            rows = axis.region_facets(int(r_walk[k]))
-            holds = bool(np.max(rows[:, :-1] @ thetas[k] - rows[:, -1]) <= INSIDE_TOL)
+            inside = holds(axis, int(r_walk[k]), thetas[k])
             off = float(np.abs(u_walk[k] - u_tree[k]).max())
-            if in_walk[k] != in_tree[k] or (in_walk[k] and (not holds or off > LAW_TOL * scale)):
+            if in_walk[k] != in_tree[k] or (in_walk[k] and (not inside or off > LAW_TOL * scale)):
                 raise BuildError(
                     f"axis '{axis.name}': walk verification failed at θ={thetas[k].tolist()}: "
                     f"walk region {int(r_walk[k])} inside={bool(in_walk[k])} (holds θ: "
-                    f"{holds}), tree inside={bool(in_tree[k])}, first moves {off:.3g} apart"
+                    f"{inside}), tree inside={bool(in_tree[k])}, first moves {off:.3g} apart"
                 )
         checked += thetas.shape[0]
     return checked

@@ -208,6 +208,16 @@ mod tests {
         (facets, vec![0, 4, 8, 12, 16], verts, vec![0, 4, 8, 12, 16])
     }
 
+    fn input<'a>(f: &'a [f64], fo: &'a [u32], v: &'a [f64], vo: &'a [u32]) -> NeighbourInput<'a> {
+        NeighbourInput {
+            n_theta: 2,
+            facets: f,
+            facet_offsets: fo,
+            vertices: v,
+            vertex_offsets: vo,
+        }
+    }
+
     fn lists(nb: &Neighbours) -> Vec<Vec<u32>> {
         nb.offsets
             .windows(2)
@@ -218,13 +228,7 @@ mod tests {
     #[test]
     fn a_grid_lists_the_regions_across_each_facet_and_none_across_the_border() {
         let (facets, fo, verts, vo) = grid();
-        let x = NeighbourInput {
-            n_theta: 2,
-            facets: &facets,
-            facet_offsets: &fo,
-            vertices: &verts,
-            vertex_offsets: &vo,
-        };
+        let x = input(&facets, &fo, &verts, &vo);
         for threads in [1, 3] {
             let nb = region_neighbours(&x, 1e-9, threads).unwrap();
             let l = lists(&nb);
@@ -244,13 +248,7 @@ mod tests {
         let (facets, fo, mut verts, _) = grid();
         verts.drain(8..16); // region 1 has no vertices
         let vo = vec![0, 4, 4, 8, 12];
-        let x = NeighbourInput {
-            n_theta: 2,
-            facets: &facets,
-            facet_offsets: &fo,
-            vertices: &verts,
-            vertex_offsets: &vo,
-        };
+        let x = input(&facets, &fo, &verts, &vo);
         let l = lists(&region_neighbours(&x, 1e-9, 2).unwrap());
         assert_eq!(l[0], vec![1, 3]); // 1 by its row x ≥ 0.5
         assert_eq!(l[15], vec![0, 1]); // region 3's bottom: 1 by its row y ≤ 0.5
@@ -261,13 +259,7 @@ mod tests {
     fn malformed_input_is_refused() {
         let (facets, fo, verts, _) = grid();
         let vo = vec![0, 4, 8, 12, 15];
-        let x = NeighbourInput {
-            n_theta: 2,
-            facets: &facets,
-            facet_offsets: &fo,
-            vertices: &verts,
-            vertex_offsets: &vo,
-        };
+        let x = input(&facets, &fo, &verts, &vo);
         let e = region_neighbours(&x, 1e-9, 1).unwrap_err().to_string();
         assert!(e.contains("vertex offsets"), "{e}");
     }

@@ -164,23 +164,27 @@ impl<'a> ArrayReader<'a> {
         Ok(words(raw, u32::from_le_bytes))
     }
 
-    /// An array that may be absent (an empty vector then).
+    /// A u64 array that may be absent (an empty vector then).
     pub(super) fn optional_u64s(&self, name: &str) -> Result<Vec<u64>, CoreError> {
-        debug_assert!(TABLE_ARRAYS.iter().any(|a| a.name == name && !a.required));
-        if !self.arrays.contains_key(name) {
-            return Ok(Vec::new());
-        }
-        let raw = self.bytes(name, "u64", 8, &[None])?;
-        Ok(words(raw, u64::from_le_bytes))
+        self.optional(name, "u64", u64::from_le_bytes)
     }
 
+    /// A u32 array that may be absent (an empty vector then).
     pub(super) fn optional_u32s(&self, name: &str) -> Result<Vec<u32>, CoreError> {
+        self.optional(name, "u32", u32::from_le_bytes)
+    }
+
+    fn optional<const N: usize, T>(
+        &self,
+        name: &str,
+        dtype: &str,
+        from_le: fn([u8; N]) -> T,
+    ) -> Result<Vec<T>, CoreError> {
         debug_assert!(TABLE_ARRAYS.iter().any(|a| a.name == name && !a.required));
         if !self.arrays.contains_key(name) {
             return Ok(Vec::new());
         }
-        let raw = self.bytes(name, "u32", 4, &[None])?;
-        Ok(words(raw, u32::from_le_bytes))
+        Ok(words(self.bytes(name, dtype, N as u64, &[None])?, from_le))
     }
 
     pub(super) fn i32s(&self, name: &str, want: &[Option<usize>]) -> Result<Vec<i32>, CoreError> {
