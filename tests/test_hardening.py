@@ -324,7 +324,7 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
     monkeypatch.setattr(build_command, "build_to_file", fake_build)
     assert cli.main(["build", str(long_cfg), "-o", str(tmp_path / "t.mcat"), "--quiet"]) == 0
     assert len(started) == 1 and started[0].startswith("mca build: warning: mpc.horizon = 60")
-    assert "about 5 min" in started[0] and started[0].count("\n") == 1
+    assert "about 4 min" in started[0] and started[0].count("\n") == 1
 
 
 def test_a_build_with_a_trend_parameter_is_announced_as_the_long_build_it_is() -> None:
@@ -333,10 +333,10 @@ def test_a_build_with_a_trend_parameter_is_announced_as_the_long_build_it_is() -
     text = config.default_text() + "\n[cueing.sway]\nreference_trend_s = 0.2\n"
     trend = config.loads(text)
     seconds, laws = estimate_build_s(trend)
-    assert laws == 4 and 90 < seconds < 180  # a 6-D law at horizon 10: ~80 s, 3 others ~40 s
+    assert laws == 4 and 60 < seconds < 120  # a 6-D law at horizon 10: ~35 s, 3 others ~30 s
     warning = long_build_warning(trend)
     assert warning is not None and "cueing.<sway>.reference_trend_s > 0" in warning
-    assert "about 2 min" in warning and "docs/fidelity.md" in warning
+    assert "about 1 min" in warning and "docs/fidelity.md" in warning
     short = config.loads(text.replace("\nhorizon = 10 ", "\nhorizon = 2 "))
     assert long_build_warning(short) is None
 

@@ -8,6 +8,7 @@ import pytest
 
 from mca_server import config
 from mca_server.offline.mpqp import Region, solve_mpqp
+from mca_server.offline.mpqp_regions import Scaled
 from mca_server.offline.problem import MpQp, build_problem
 from mca_server.offline.qp import QpSolver, polish
 
@@ -245,3 +246,62 @@ def test_a_failed_deferred_lp_repeats_the_exploration_without_deferring(monkeypa
     helped = solve_mpqp(p, progress=False, seed=6, helper=True)
     assert runs == [True, False]  # deferred once, failed, repeated without deferring
     assert _same_regions(here.regions, helped.regions)
+
+
+def _short_two_dof(axis: str) -> MpQp:
+    text = (
+        config.default_text()
+        .replace("horizon = 10 ", "horizon = 3 ")
+        .replace("control_horizon = 2", "control_horizon = 1")
+    )
+    return build_problem(config.loads(text), axis)
+
+
+def _partition(regions: list[Region]) -> dict[tuple[int, ...], Region]:
+    return {r.active: r for r in regions}
+
+
+def _vertices(r: Region) -> np.ndarray:
+    """The vertices (the Chebyshev centre where qhull failed and the LP fallback ran)."""
+    return r.centre[None, :] if r.vertices is None else r.vertices
+
+
+@pytest.mark.parametrize("axis", ["surge", "heave"])
+def test_mirror_images_are_the_regions_the_exploration_would_find(axis, monkeypatch):
+    """The cueing problems are symmetric (θ ↦ −θ, z ↦ −z): half the regions are mirror
+    images, and the solution is the one found by exploring every region."""
+    from mca_server.offline import mirror
+
+    p = _short_two_dof(axis) if axis == "surge" else build_problem(config.default(), axis)
+    assert mirror.mirror_permutation(Scaled(p)) is not None
+    with_mirror = solve_mpqp(p, progress=False, seed=6)
+    monkeypatch.setattr(mirror, "mirror_permutation", lambda s: None)
+    explored = solve_mpqp(p, progress=False, seed=6)
+    assert explored.stats["mirrored"] == 0
+    n = with_mirror.stats["regions"]
+    assert with_mirror.stats["mirrored"] >= 0.45 * n
+    assert with_mirror.stats["lps"] < 0.7 * explored.stats["lps"]
+    a, b = _partition(with_mirror.regions), _partition(explored.regions)
+    assert a.keys() == b.keys()
+    for act, ra in a.items():
+        rb = b[act]
+        np.testing.assert_allclose(ra.law, rb.law, rtol=1e-7, atol=1e-9)
+        # the same polytope: each one's vertices lie in the other (qhull may keep a
+        # degenerate row or a near-duplicate vertex on one side and not on the other)
+        for f, v in ((ra.facets, _vertices(rb)), (rb.facets, _vertices(ra))):
+            assert (v @ f[:, :-1].T - f[:, -1]).max() <= 1e-8, act
+    _check_against_clarabel(p, with_mirror.regions, 1500, seed=16)
+
+
+def test_an_asymmetric_problem_has_no_mirror():
+    from mca_server.offline.mirror import mirror_permutation
+
+    # box [−1, 2]: not centred on 0, so θ ↦ −θ leaves it
+    p = _toy([[1.0]], [[-1.0]], [[1.0], [-1.0]], [1.0, 1.0], [[0.0], [0.0]], [-1.0], [2.0])
+    assert mirror_permutation(Scaled(p)) is None
+    # |z| ≤ 1 but z ≥ −0.5 too: the rows have no mirror
+    q = _toy([[1.0]], [[-1.0]], [[1.0], [-1.0], [-1.0]], [1.0, 1.0, 0.5], [[0.0]] * 3,
+             [-2.0], [2.0])  # fmt: skip
+    assert mirror_permutation(Scaled(q)) is None
+    sol = solve_mpqp(q, progress=False, coverage_points=2000)
+    assert sol.stats["mirrored"] == 0 and sol.stats["regions"] == 3

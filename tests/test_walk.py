@@ -157,7 +157,7 @@ def test_the_trend_example_is_the_default_with_a_trend_on_surge_and_sway() -> No
     assert cfg.cueing["sway"].reference_decay == 0.9
     assert (cfg.translation, cfg.rotation, cfg.mpc) == (base.translation, base.rotation, base.mpc)
     warning = long_build_warning(cfg)
-    assert warning is not None and "about 3 min" in warning
+    assert warning is not None and "about 2 min" in warning
 
 
 def _cut_lists(axis: AxisTable, facets: int) -> AxisTable:

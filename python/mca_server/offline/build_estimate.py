@@ -9,9 +9,10 @@ longer), but it tells 20 s from 4 minutes.
 
 A law with a trend parameter (``cueing.<axis>.reference_trend_s`` > 0: θ one dimension
 more) grows faster than linearly: its mp-QP finds ~2.5 times the regions. Measured
-(docs/fidelity.md, third study; the walk's shallow tree and neighbour lists): horizon 10,
-74-83 s per law on 2 cores. Such a law is estimated at ``S_PER_TREND_STEP2`` seconds per
-squared horizon step.
+(docs/fidelity.md, third study; the walk's shallow tree and neighbour lists; the mp-QP's
+mirror images, docs/formulation.md §5): horizon 10, 27-28 s per law on 2 cores (the default's
+5-D laws 14-18 s in the same run). Such a law is estimated at ``S_PER_TREND_STEP2`` seconds
+per squared horizon step.
 """
 
 from __future__ import annotations
@@ -24,9 +25,9 @@ if TYPE_CHECKING:
     from mca_server.offline.problem import MpQp
 
 #: Seconds of build per horizon step and distinct axis law (reference machine).
-S_PER_HORIZON_STEP = 1.3
+S_PER_HORIZON_STEP = 1.0
 #: Seconds of build per squared horizon step of a law with a trend parameter.
-S_PER_TREND_STEP2 = 0.8
+S_PER_TREND_STEP2 = 0.35
 #: Builds estimated to take longer than this (seconds) are announced.
 LONG_BUILD_S = 60.0
 
@@ -74,7 +75,7 @@ def long_build_warning(cfg: Config) -> str | None:
         return (
             f"warning: cueing.<{'|'.join(trend)}>.reference_trend_s > 0 at mpc.horizon = "
             f"{cfg.mpc.horizon}: this build will take about {seconds / 60:.0f} min (a trend "
-            "adds the reference's rate to θ; measured: ~80 s per trend law at horizon 10 on 2 "
+            "adds the reference's rate to θ; measured: ~30 s per trend law at horizon 10 on 2 "
             "cores, docs/fidelity.md); a shorter mpc.horizon builds faster"
         )
     return (

@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 
 from mca_server.errors import BuildError
 from mca_server.offline.facets import FacetJobs
+from mca_server.offline.mirror import MirrorImages
 from mca_server.offline.mpqp_regions import (
     DEEP,
     IN_TOL,
@@ -53,10 +54,10 @@ from mca_server.offline.mpqp_regions import (
 )
 from mca_server.offline.mpqp_regions import Region as Region
 from mca_server.offline.problem import MpQp
+from mca_server.offline.progress import Progress
 from mca_server.offline.qp import LpCounter, chebyshev_ball
 
 F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
 
 
 class _DeferredLpError(Exception):
@@ -68,27 +69,6 @@ class _DeferredLpError(Exception):
 class MpQpSolution:
     regions: list[Region]
     stats: dict[str, Any]
-
-
-class _Progress:
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled
-        self.last = 0.0
-        self.t0 = time.perf_counter()
-
-    def show(self, text: str, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if force or now - self.last > 0.25:
-            self.last = now
-            sys.stderr.write(f"\r[mpqp {now - self.t0:6.1f} s] {text}\033[K")
-            sys.stderr.flush()
-
-    def done(self, text: str) -> None:
-        if self.enabled:
-            sys.stderr.write(f"\r[mpqp] {text}\033[K\n")
-            sys.stderr.flush()
 
 
 class Explorer:
@@ -112,8 +92,9 @@ class Explorer:
         self._boxes: dict[int, tuple[F64, F64]] = {}  # bounding boxes (t) not yet indexed
         self.facet_jobs = FacetJobs(helper=False)
         self.defer_lps = False
+        self.mirrors = MirrorImages(self.s)  # θ ↦ −θ (docs/formulation.md §5)
         show = sys.stderr.isatty() if progress is None else progress
-        self.bar = _Progress(show)
+        self.bar = Progress(show)
         self.stats: dict[str, Any] = {
             "qhull_fallbacks": 0,
             "lower_dim_dropped": 0,
@@ -125,6 +106,7 @@ class Explorer:
             "coverage_seeds": 0,
             "unresolved_points": 0,
             "steps_unresolved": 0,
+            "mirrored": 0,
         }
 
     # -- active-set identification at a point ---------------------------------------
@@ -196,7 +178,21 @@ class Explorer:
         self._unfinished[idx] = (aff, g, w, kinds)
         self.facet_jobs.submit(idx, g, w, ball)
         self.queue.append(idx)
+        self._add_mirror(idx)
         return idx
+
+    def _add_mirror(self, idx: int) -> None:
+        """Register the mirror image of region idx (``offline/mirror.py``); not explored."""
+        act = self.regions[idx].active
+        m_act = self.mirrors.active_set(act)
+        if m_act is None or m_act == act or m_act in self.by_active or m_act in self.rejected:
+            return
+        m_idx = len(self.regions)
+        empty = np.zeros((0, self.s.n + 1))
+        self.regions.append(Region(m_act, empty, empty, None, np.zeros(self.s.n), 0.0))
+        self.by_active[m_act] = m_idx
+        self.mirrors.register(m_idx, idx)
+        self.stats["mirrored"] += 1
 
     def _deep_inside(self, g: F64, w: F64, probe: tuple[F64, F64] | None) -> bool:
         """True if a ball of radius DEEP (≫ R_MIN) around a probe point lies in
@@ -209,7 +205,12 @@ class Explorer:
         return bool((w - g @ t).min() >= DEEP)
 
     def _finish(self, idx: int) -> None:
-        """Complete region idx from its facets (computed by the facet jobs)."""
+        """Complete region idx from its facets (computed by the facet jobs; a mirror from
+        the region it mirrors)."""
+        orig = self.mirrors.of.get(idx)
+        if orig is not None:
+            self._finish(orig)  # finishes its mirror with it
+            return
         if idx not in self._unfinished:
             return
         aff, g, w, kinds = self._unfinished.pop(idx)
@@ -246,6 +247,11 @@ class Explorer:
             self._boxes[idx] = (-np.ones(self.s.n), np.ones(self.s.n))
         else:
             self._boxes[idx] = (verts.min(axis=0), verts.max(axis=0))
+        m_idx = self.mirrors.image.pop(idx, None)
+        if m_idx is not None:
+            self.mirrors.fill(self.regions[m_idx], self.regions[idx])
+            lo, hi = self._boxes[idx]
+            self._boxes[m_idx] = (-hi, -lo)
 
     def _sync_index(self) -> None:
         """Finish every region and add the new ones to the point-location index, in order."""
@@ -368,6 +374,9 @@ class Explorer:
         return self._inside(r, t_cross)
 
     def _inside(self, r: int, t: F64) -> bool:
+        orig = self.mirrors.of.get(r)
+        if orig is not None:
+            return self._inside(orig, -t)
         pending = self._unfinished.get(r)
         if pending is not None:
             # the facets are among these rows: holding them all is holding the facets
