@@ -13,14 +13,18 @@ def _fast_text() -> str:
     return text.replace("\nhorizon = 10 ", "\nhorizon = 2 ")
 
 
+#: Appended to a config text: surge and sway without the default's trend (5-D tables).
+NO_TREND = "\n[cueing.surge]\nreference_trend_s = 0.0\n[cueing.sway]\nreference_trend_s = 0.0\n"
+
+
 def fast_config() -> config.Config:
-    return config.loads(_fast_text(), source="<fast test config>")
+    """Without the default's trend: 5-D tables on surge and sway, located by the tree."""
+    return config.loads(_fast_text() + NO_TREND, source="<fast test config>")
 
 
 def fast_trend_config() -> config.Config:
-    """``fast_config`` with a trend on surge (τ 0.3 s) and sway (0.2 s): 6-D tables, which the
+    """With the default's trend on surge (τ 0.3 s) and sway (0.2 s): 6-D tables, which the
     core locates by the walk (their neighbour lists)."""
-    text = _fast_text() + (
-        "\n[cueing.surge]\nreference_trend_s = 0.3\n[cueing.sway]\nreference_trend_s = 0.2\n"
-    )
-    return config.loads(text, source="<fast trend config>")
+    cfg = config.loads(_fast_text(), source="<fast trend config>")
+    assert cfg.cueing["surge"].reference_trend_s > 0 and cfg.cueing["sway"].reference_trend_s > 0
+    return cfg

@@ -128,3 +128,30 @@ def test_filter_baselines_are_inside_limits_and_better_than_no_motion(
     still[:, 0] = sim[:, 0]
     still[:, 18] = metrics.G_M_S2
     assert m["summary"]["rmse_sf"] < 0.95 * metrics.summary(veh, still, cfg)["rmse_sf"]  # type: ignore[index]
+
+
+def test_the_implicit_law_is_the_certified_optimum_where_clarabel_stops_short() -> None:
+    """The sway rail at rest at its limit, tilted: a degenerate corner (found by the report's
+    explicit/implicit agreement on the city drive) where Clarabel's tight interior point
+    stopped 5e-3 rad/s² off the optimum. The implicit law returns the optimum certified by
+    its KKT system (verify.py's polish), the one the explicit table stores."""
+    from mca_server.offline.problem import build_problem
+    from mca_server.offline.qp import QpSolver, kkt_certify
+
+    p = build_problem(config.default(), "sway")
+    theta = np.array([2.6, 0.0, 0.0344, -0.0198, 0.459, -0.3407])
+    q, b = p.F @ theta + p.f, p.b + p.S @ theta
+    raw = QpSolver(p.H, p.A, tight=True).solve(q, b)
+    assert raw.optimal
+    law = baselines.ImplicitLaw({"sway": p})  # type: ignore[dict-item]  # the same arrays
+    u = law.solve("sway", theta)
+    assert u is not None
+    # certified independently of the polish: the KKT system of the rail held at its limit
+    # (the position rows of both move blocks active; 20 rows are active there, LICQ fails)
+    act = np.array([p.constraint_labels.index(f"pos[k={k}]<=") for k in (1, 2)])
+    cert = kkt_certify(p.H, q, p.A, b, act)
+    assert cert is not None
+    z, z_raw = np.asarray(cert.x), np.asarray(raw.x)
+    np.testing.assert_allclose(u, z[: p.n_u], atol=1e-12)
+    # the optimum costs less than the interior point Clarabel stopped at
+    assert 0.5 * z @ p.H @ z + q @ z <= 0.5 * z_raw @ p.H @ z_raw + q @ z_raw

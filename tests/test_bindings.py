@@ -88,6 +88,7 @@ control_horizon = 1
 
 [cueing.surge]
 model = "2dof"
+reference_trend_s = 0.0  # the 5-D law, located by the tree
 
 [cueing.sway]
 model = "washout"
@@ -144,7 +145,7 @@ def test_rust_matches_python_on_default_2dof_table() -> None:
     path = cached_table_path(config.default())
     rust = _core.Table(str(path))
     assert rust.axes == ["surge", "sway", "heave", "yaw"]
-    assert rust.n_theta("surge") == 5 and rust.n_theta("heave") == 3
+    assert rust.n_theta("surge") == 6 and rust.n_theta("heave") == 3  # the trend on surge
     _compare(path, seed=7)
 
 

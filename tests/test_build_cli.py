@@ -143,10 +143,12 @@ def test_axes_with_the_same_mp_qp_share_one_build(tmp_path: Path) -> None:
             f'[cueing.{axis}]\nmodel = "{was}"', f'[cueing.{axis}]\nmodel = "{now}"'
         )
     text = text.replace('[cueing.heave]\nmodel = "1dof"', '[cueing.heave]\nmodel = "off"')
-    # sway's own defaults (braking time, reference decay) set to surge's: a symmetric platform
+    # sway's own defaults (braking time, reference decay, trend) set to surge's: a symmetric
+    # platform
     text = text.replace(
         '[cueing.sway]\nmodel = "1dof"',
-        '[cueing.sway]\nmodel = "1dof"\nbraking_time_s = 1.5\nreference_decay = 1.0',
+        '[cueing.sway]\nmodel = "1dof"\nbraking_time_s = 1.5\nreference_decay = 1.0\n'
+        "reference_trend_s = 0.3",
     )
     path = tmp_path / "twins.toml"
     path.write_text(text)

@@ -43,11 +43,14 @@ def mpc_error(body: str) -> str:
 
 def test_default_config_has_the_seed_settings() -> None:
     cfg = config.default()
-    # the seed's N = 5 grown to 10 with a decaying reference predictor (docs/fidelity.md)
+    # the seed's N = 5 grown to 10 with a reference predictor (docs/fidelity.md): sway a
+    # decaying level and a trend, surge the seed's constant level and a trend
     assert (cfg.mpc.horizon, cfg.mpc.control_horizon) == (10, 2)
-    assert cfg.cueing["sway"].reference_decay == 0.97  # surge keeps the seed's constant one
+    assert cfg.cueing["sway"].reference_decay == 0.9
     assert cfg.cueing["surge"].reference_decay == cfg.cueing["heave"].reference_decay == 1.0
     assert cfg.cueing["yaw"].reference_decay == 1.0
+    trend_s = [cfg.cueing[a].reference_trend_s for a in config.CUEING_AXES]
+    assert trend_s == [0.3, 0.2, 0.0, 0.0]
     assert (cfg.cueing["surge"].braking_time_s, cfg.cueing["sway"].braking_time_s) == (1.5, 0.3)
     assert (cfg.mpc.c_v, cfg.mpc.c_u, cfg.mpc.sample_time_s) == (1.0, 0.45, 0.1)
     assert cfg.translation["surge"].position_m == 2.6

@@ -307,13 +307,14 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import mca_server.commands.build as build_command
-    from mca_server.offline.build_estimate import estimate_build_s, long_build_warning
+    from mca_server.offline.build_estimate import LONG_BUILD_S, estimate_build_s, long_build_warning
 
-    assert long_build_warning(config.default()) is None  # the default builds in seconds
+    assert long_build_warning(config.default()) is None  # the default builds in ~1 min
     seconds, laws = estimate_build_s(config.default())
-    assert laws == 4 and seconds < 60  # surge and sway differ (braking time, decay)
+    assert laws == 4 and 30 < seconds < LONG_BUILD_S  # surge and sway differ (braking, decay)
     long_cfg = tmp_path / "long.toml"
-    long_cfg.write_text(config.default_text().replace("horizon = 10 ", "horizon = 60 "))
+    no_trend = "\n[cueing.surge]\nreference_trend_s = 0.0\n[cueing.sway]\nreference_trend_s = 0.0\n"
+    long_cfg.write_text(config.default_text().replace("horizon = 10 ", "horizon = 60 ") + no_trend)
     assert config.load(long_cfg).mpc.horizon == 60
     started: list[str] = []
 
@@ -330,14 +331,14 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
 def test_a_build_with_a_trend_parameter_is_announced_as_the_long_build_it_is() -> None:
     from mca_server.offline.build_estimate import estimate_build_s, long_build_warning
 
-    text = config.default_text() + "\n[cueing.sway]\nreference_trend_s = 0.2\n"
-    trend = config.loads(text)
+    text = config.default_text().replace("\nhorizon = 10 ", "\nhorizon = 15 ")
+    trend = config.loads(text)  # the default's trend on surge and sway, a longer horizon
     seconds, laws = estimate_build_s(trend)
-    assert laws == 4 and 60 < seconds < 120  # a 6-D law at horizon 10: ~35 s, 3 others ~30 s
+    assert laws == 4 and 120 < seconds < 180  # two 6-D laws at horizon 15: ~70 s each
     warning = long_build_warning(trend)
-    assert warning is not None and "cueing.<sway>.reference_trend_s > 0" in warning
-    assert "about 1 min" in warning and "docs/fidelity.md" in warning
-    short = config.loads(text.replace("\nhorizon = 10 ", "\nhorizon = 2 "))
+    assert warning is not None and "cueing.<surge|sway>.reference_trend_s > 0" in warning
+    assert "about 2 min" in warning and "docs/fidelity.md" in warning
+    short = config.loads(text.replace("\nhorizon = 15 ", "\nhorizon = 2 "))
     assert long_build_warning(short) is None
 
 

@@ -9,7 +9,10 @@ from mca_server import config
 from mca_server.errors import BuildError
 from mca_server.offline.problem import build_problem
 
-CFG = config.default()
+# The 5-D formulation of eq. (16): the default without its trend parameter (the trend's
+# 6-D θ is tested in tests/test_reference_trend.py).
+NO_TREND = "\n[cueing.surge]\nreference_trend_s = 0.0\n[cueing.sway]\nreference_trend_s = 0.0\n"
+CFG = config.loads(config.default_text() + NO_TREND)
 
 
 def _simulate(p, cfg, axis, theta, z):
@@ -105,7 +108,7 @@ def test_cost_matches_eq16(axis):
     rng = np.random.default_rng(4)
 
     decay = CFG.cueing[axis].reference_decay  # the default predicts r_k = decay^k r_0
-    assert decay == (0.97 if axis == "sway" else 1.0)
+    assert decay == (0.9 if axis == "sway" else 1.0)
 
     def direct(theta, z):
         x, moves = _simulate(p, CFG, axis, theta, z)

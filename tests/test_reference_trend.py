@@ -40,7 +40,11 @@ def test_without_a_trend_the_config_and_the_problem_are_as_before() -> None:
 
 @pytest.mark.parametrize("axis", ["heave", "sway"])
 def test_the_trend_adds_the_reference_rate_and_changes_only_its_coupling(axis: str) -> None:
-    base, trend = build_problem(config.default(), axis), build_problem(_with_trend(0.3, axis), axis)
+    # sway's default has a trend (0.2 s): its base is written without one
+    base, trend = (
+        build_problem(_with_trend(0.0, axis), axis),
+        build_problem(_with_trend(0.3, axis), axis),
+    )
     assert trend.parameter_names == [*base.parameter_names, "ref_rate_m_s3"]
     assert trend.theta_max[-1] == 30.0 and trend.theta_min[-1] == -30.0
     for name in ("H", "A", "b", "f"):

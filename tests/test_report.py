@@ -86,3 +86,20 @@ def test_report_renders_in_headless_chromium(built: report.Report, tmp_path: Pat
     gray = img[..., :3].mean(axis=2)
     assert gray.std() > 0.05  # text, tables and plots, not a blank page
     assert (gray < 0.5).mean() > 0.005  # some dark ink (text, curves)
+
+
+def test_the_agreement_of_a_long_drive_checks_a_bounded_number_of_ticks(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Every stride-th tick, but at most MAX_AGREEMENT_TICKS per axis: a long first drive
+    does not make the report wait for a Clarabel solve at a tenth of its ticks."""
+    drive = scenarios.drive("double_lane_change")  # 1 kHz
+    drive = drive[drive[:, 0] <= 3.0]
+    ticks = drive.shape[0]
+    monkeypatch.setattr(report, "MAX_AGREEMENT_TICKS", 100)
+    agr = report._agreement(fast_config(), ("dlc", drive), 10)
+    stride = int(agr["stride"])  # type: ignore[call-overload]
+    assert stride == -(-ticks // 100) > 10
+    checked = int(agr["points"]) + int(agr["infeasible"])  # type: ignore[call-overload]
+    assert 0 < checked <= 4 * 100  # four axes
+    assert float(agr["max_abs_diff"]) <= 1e-9  # type: ignore[arg-type]

@@ -145,19 +145,19 @@ def test_neighbour_lists_out_of_range_are_refused_by_both_readers(trend_path, tm
         table_io.read(path)
 
 
-def test_the_trend_example_is_the_default_with_a_trend_on_surge_and_sway() -> None:
+def test_the_no_trend_example_is_the_default_without_its_trend() -> None:
     from pathlib import Path
 
     from mca_server import config
     from mca_server.offline.build_estimate import long_build_warning
 
-    cfg = config.load(Path(__file__).resolve().parents[1] / "examples" / "trend.toml")
+    cfg = config.load(Path(__file__).resolve().parents[1] / "examples" / "no-trend.toml")
     base = config.default()
-    assert [cfg.cueing[a].reference_trend_s for a in WALK_AXES] == [0.3, 0.2]
-    assert cfg.cueing["sway"].reference_decay == 0.9
+    assert [base.cueing[a].reference_trend_s for a in WALK_AXES] == [0.3, 0.2]
+    assert [cfg.cueing[a].reference_trend_s for a in WALK_AXES] == [0.0, 0.0]
+    assert cfg.cueing["sway"].reference_decay == 0.97
     assert (cfg.translation, cfg.rotation, cfg.mpc) == (base.translation, base.rotation, base.mpc)
-    warning = long_build_warning(cfg)
-    assert warning is not None and "about 2 min" in warning
+    assert long_build_warning(cfg) is None and long_build_warning(base) is None
 
 
 def _cut_lists(axis: AxisTable, facets: int) -> AxisTable:

@@ -183,20 +183,24 @@ SERVICE = {
 # Per-axis defaults that differ from CUEING_COMMON.
 AXIS_DEFAULTS: dict[str, dict[str, Any]] = {
     # braking_decel / T_v tuned with `mca tune` over the built-in drives (docs/fidelity.md).
-    # reference_decay and sway braking_time_s with mpc.horizon 10: tools/mpc_vs_tuned.py on
-    # @tune (docs/fidelity.md): surge keeps the constant reference (sustained braking and
-    # launch), sway predicts a fading one and brakes its rail later (lane changes).
+    # reference_decay, reference_trend_s and sway braking_time_s with mpc.horizon 10:
+    # tools/mpc_vs_tuned.py on @tune and @test (docs/fidelity.md, second and third studies):
+    # surge keeps the constant level (sustained braking and launch) plus a trend, sway
+    # predicts a fading level plus a trend (the lane change's reversal) and brakes its rail
+    # later.
     "surge": {
         "model": "2dof",
         "braking_decel": 5.0,
         "velocity_time_constant_s": 0.1,
+        "reference_trend_s": 0.3,
     },
     "sway": {
         "model": "2dof",
         "braking_time_s": 0.3,
         "braking_decel": 5.0,
         "velocity_time_constant_s": 0.1,
-        "reference_decay": 0.97,
+        "reference_decay": 0.9,
+        "reference_trend_s": 0.2,
     },
     "heave": {"model": "1dof", "reference_limit": 4.0, "braking_time_s": 0.5, "braking_decel": 0.5},
     "yaw": {

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from mca_server import _core
 from mca_server.config import Config
 from mca_server.offline.qp import QpSolver
+from mca_server.offline.qp import polish as qp_polish
 from mca_server.table.axis import AxisTable
 
 FloatArray = NDArray[np.float64]
@@ -56,11 +57,13 @@ class ImplicitLaw:
         """First move of the QP at θ, or None if it has no solution.
 
         With ``polish`` (default: the instance's setting) Clarabel's interior-point solution
-        is polished as OSQP does: the active set ``{i: λ_i > s_i}`` is read off the
-        solution and the equality-constrained KKT system solved exactly; the polished
-        point is kept only if it is primal feasible and dual feasible (else Clarabel's).
-        Near region boundaries (a constraint almost active) the interior point stops
-        ~1e-7 from the vertex; polishing removes that.
+        is replaced by the exact optimum the verification certifies (``offline.qp.polish``:
+        active rows guessed from the multipliers and slacks, then subsets of the nearly
+        active rows; the equality-constrained KKT system solved and certified primal and
+        dual feasible), and kept as Clarabel's where no guess is certified. Near region
+        boundaries the interior point stops ~1e-7 from the vertex, and near degenerate
+        corners (the rail at its limit, a weakly active row) even the tight solve can stop
+        at a point 1e-2 off the optimum; the certified polish removes both.
         """
         t = self.tables[axis]
         q = t.F @ theta + t.f
@@ -69,10 +72,9 @@ class ImplicitLaw:
         self.solves += 1
         if not res.optimal:
             return None
-        z = np.asarray(res.x, dtype=np.float64)
         if self.polish if polish is None else polish:
-            z = _polish(t.H, q, t.A, b, z, res.multipliers, res.slack)
-        return z[: t.n_u].copy()
+            res = qp_polish(t.H, q, t.A, b, res) or res
+        return np.asarray(res.x, dtype=np.float64)[: t.n_u].copy()
 
     def __call__(self, axis: str, theta: FloatArray) -> tuple[FloatArray, bool]:
         u = self.solve(axis, theta)
@@ -82,48 +84,6 @@ class ImplicitLaw:
             region, _inside = t.locate(theta)
             return t.law_at(region, theta), False
         return u, True
-
-
-def _polish(
-    H: FloatArray,
-    q: FloatArray,
-    A: FloatArray,
-    b: FloatArray,
-    z: FloatArray,
-    lam: FloatArray,
-    slack: FloatArray,
-    tol: float = 1e-9,
-) -> FloatArray:
-    """The exact QP optimum on an active set read off an interior-point solution, or ``z``.
-
-    Candidate active sets: ``{λ_i > s_i}``, then ``{s_i ≤ δ}`` for growing δ. A candidate's
-    KKT solution is accepted only if it is primal feasible and its multipliers are ≥ 0 --
-    then, H being positive definite, it *is* the unique optimum (certified, not guessed).
-    """
-    n = H.shape[0]
-    scale = 1.0 + float(np.max(np.abs(b)))
-    candidates = [np.flatnonzero(lam > slack)]
-    candidates += [np.flatnonzero(slack <= d * scale) for d in (1e-8, 1e-6, 1e-4, 1e-2, 3e-2)]
-    seen: set[tuple[int, ...]] = set()
-    for act in candidates:
-        key = tuple(int(i) for i in act)
-        if key in seen or len(act) > n:
-            continue
-        seen.add(key)
-        Aa = A[act]
-        K = np.zeros((n + len(act), n + len(act)))
-        K[:n, :n] = H
-        K[:n, n:] = Aa.T
-        K[n:, :n] = Aa
-        try:
-            sol = np.linalg.solve(K, np.concatenate([-q, b[act]]))
-        except np.linalg.LinAlgError:
-            continue
-        zp, lp = sol[:n], sol[n:]
-        lam_scale = 1.0 + float(np.max(np.abs(lp), initial=0.0))
-        if np.all(A @ zp <= b + tol * scale) and np.all(lp >= -tol * lam_scale):
-            return np.asarray(zp, dtype=np.float64)
-    return z
 
 
 def washout(cfg: Config, vehicle: FloatArray) -> FloatArray:

@@ -41,6 +41,10 @@ COLORS = {"vehicle": "black", "mpc": "tab:blue", "washout": "tab:orange",
           "washout_tuned": "tab:brown", "adaptive": "tab:green", "implicit": "tab:red",
           "optimal": "tab:purple"}  # fmt: skip
 MAX_PLOT_POINTS = 4000
+#: The explicit/implicit agreement checks at most this many ticks per axis (a Clarabel solve
+#: each): every ``agreement_stride``-th tick, sparser on a long drive (the 90 s city drive
+#: at every 10th tick took 36 s of a report's 50).
+MAX_AGREEMENT_TICKS = 2000
 
 
 @dataclass
@@ -293,7 +297,8 @@ def build(
 
 
 def _agreement(cfg: Config, drive: tuple[str, FloatArray], stride: int) -> dict[str, object]:
-    """Explicit vs implicit law at the θ of the explicit run of one drive."""
+    """Explicit vs implicit law at the θ of the explicit run of one drive (every stride-th
+    tick, at most ``MAX_AGREEMENT_TICKS`` per axis)."""
     from mca_server.fidelity import baselines
     from mca_server.offline.table_builder import cached_table_path
     from mca_server.online.cue import cue
@@ -302,6 +307,7 @@ def _agreement(cfg: Config, drive: tuple[str, FloatArray], stride: int) -> dict[
     path = cached_table_path(cfg)
     try:
         sim = cue(cfg, veh, algorithm="mpc")
+        stride = max(stride, -(-sim.shape[0] // MAX_AGREEMENT_TICKS))
         agr = baselines.law_agreement(cfg, veh, sim, path, stride=stride)
     except Exception as exc:  # reported in the page, never hides the rest of the report
         return {"drive": label, "error": f"{type(exc).__name__}: {exc}"}

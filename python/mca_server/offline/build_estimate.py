@@ -1,18 +1,14 @@
 """How long ``mca build`` will take, estimated before it starts, so that a long build is
 announced (with the estimate) instead of looking hung.
 
-The build time grows about linearly with the prediction horizon, about
-``S_PER_HORIZON_STEP`` seconds per horizon step and distinct axis law (mp-QP exploration
-plus its verification) on a 2-core machine, little with the sample time (measurements in
-docs/offline-cueing.md, "Build time"). The estimate is rough (a loaded machine takes
-longer), but it tells 20 s from 4 minutes.
-
-A law with a trend parameter (``cueing.<axis>.reference_trend_s`` > 0: θ one dimension
-more) grows faster than linearly: its mp-QP finds ~2.5 times the regions. Measured
-(docs/fidelity.md, third study; the walk's shallow tree and neighbour lists; the mp-QP's
-mirror images, docs/formulation.md §5): horizon 10, 27-28 s per law on 2 cores (the default's
-5-D laws 14-18 s in the same run). Such a law is estimated at ``S_PER_TREND_STEP2`` seconds
-per squared horizon step.
+Per distinct axis law (mp-QP exploration plus its verification, 2 cores; measured in one
+run, docs/formulation.md §5): a 2-DOF law grows about linearly with the prediction horizon,
+``S_PER_HORIZON_STEP`` seconds per step (the 5-D laws: 14-18 s at horizon 10); a 1-DOF law
+``S_PER_HORIZON_STEP_1DOF`` (1.6-2.2 s); little with the sample time (docs/offline-cueing.md,
+"Build time"). A law with a trend parameter (``cueing.<axis>.reference_trend_s`` > 0: θ one
+dimension more, ~2.5 times the regions) grows faster than linearly: ``S_PER_TREND_STEP2``
+seconds per squared horizon step (the default's 6-D laws: 27-28 s at horizon 10). The
+estimate is rough (a loaded machine takes longer), but it tells 1 minute from 4.
 """
 
 from __future__ import annotations
@@ -24,12 +20,14 @@ from mca_server.config import Config
 if TYPE_CHECKING:
     from mca_server.offline.problem import MpQp
 
-#: Seconds of build per horizon step and distinct axis law (reference machine).
-S_PER_HORIZON_STEP = 1.0
+#: Seconds of build per horizon step of a distinct 2-DOF axis law (reference machine).
+S_PER_HORIZON_STEP = 1.6
+#: Seconds of build per horizon step of a distinct 1-DOF axis law.
+S_PER_HORIZON_STEP_1DOF = 0.2
 #: Seconds of build per squared horizon step of a law with a trend parameter.
-S_PER_TREND_STEP2 = 0.35
-#: Builds estimated to take longer than this (seconds) are announced.
-LONG_BUILD_S = 60.0
+S_PER_TREND_STEP2 = 0.3
+#: Builds estimated to take longer than this (seconds) are announced (the default's: ~1 min).
+LONG_BUILD_S = 90.0
 
 
 def _has_trend(parameter_names: list[str]) -> bool:
@@ -51,7 +49,7 @@ def _distinct_laws(cfg: Config) -> list[MpQp]:
 def _law_s(p: MpQp, horizon: int) -> float:
     if _has_trend(p.parameter_names):
         return S_PER_TREND_STEP2 * horizon * horizon
-    return S_PER_HORIZON_STEP * horizon
+    return (S_PER_HORIZON_STEP if p.n_u > 1 else S_PER_HORIZON_STEP_1DOF) * horizon
 
 
 def _estimate(cfg: Config) -> tuple[float, list[MpQp]]:
@@ -81,6 +79,6 @@ def long_build_warning(cfg: Config) -> str | None:
     return (
         f"warning: mpc.horizon = {cfg.mpc.horizon}: this build will take about "
         f"{seconds / 60:.0f} min ({len(laws)} axis law(s), ~{S_PER_HORIZON_STEP:g} s per horizon "
-        "step and law on a 2-core machine, and up to ~1 GB of memory at horizon 60); a "
+        "step and 2-DOF law on a 2-core machine, and up to ~1 GB of memory at horizon 60); a "
         "shorter mpc.horizon builds faster"
     )
