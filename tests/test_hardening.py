@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fidelity_helpers import NO_TREND
 from mca_server import Table, _core, cli, config
 from mca_server.errors import ConfigError, InputError, TableError
 from mca_server.online.cue import cue
@@ -313,8 +314,7 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
     seconds, laws = estimate_build_s(config.default())
     assert laws == 4 and 30 < seconds < LONG_BUILD_S  # surge and sway differ (braking, decay)
     long_cfg = tmp_path / "long.toml"
-    no_trend = "\n[cueing.surge]\nreference_trend_s = 0.0\n[cueing.sway]\nreference_trend_s = 0.0\n"
-    long_cfg.write_text(config.default_text().replace("horizon = 10 ", "horizon = 60 ") + no_trend)
+    long_cfg.write_text(config.default_text().replace("horizon = 10 ", "horizon = 60 ") + NO_TREND)
     assert config.load(long_cfg).mpc.horizon == 60
     started: list[str] = []
 

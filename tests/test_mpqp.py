@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fidelity_helpers import NO_TREND
 from mca_server import config
 from mca_server.offline.mpqp import Region, solve_mpqp
 from mca_server.offline.mpqp_regions import Scaled
@@ -155,7 +156,7 @@ def test_two_dof_law_equals_clarabel_and_covers():
         config.default_text()
         .replace("horizon = 10 ", "horizon = 3 ")
         .replace("control_horizon = 2", "control_horizon = 1")
-    ) + "\n[cueing.sway]\nreference_trend_s = 0.0\n"  # the 5-D law (no trend parameter)
+    ) + NO_TREND  # the 5-D law (no trend parameter)
     p = build_problem(config.loads(text), "sway")
     assert p.n_theta == 5 and p.horizon == 3
     sol = solve_mpqp(p, progress=False, seed=2)

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fidelity_helpers import NO_TREND
 from mca_server import config
 from mca_server.errors import BuildError
 from mca_server.offline.problem import build_problem
 
 # The 5-D formulation of eq. (16): the default without its trend parameter (the trend's
 # 6-D θ is tested in tests/test_reference_trend.py).
-NO_TREND = "\n[cueing.surge]\nreference_trend_s = 0.0\n[cueing.sway]\nreference_trend_s = 0.0\n"
 CFG = config.loads(config.default_text() + NO_TREND)
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from mca_server.offline.mpqp_regions import Region, Scaled
+from mca_server.offline.mpqp_regions import Region, Scaled, hyperplane_keys
 
 I64 = NDArray[np.int64]
 
@@ -80,4 +80,4 @@ class MirrorImages:
             [(k, (i + n) % (2 * n) if k == "b" else int(perm[i])) for k, i in rows]
             for rows in src.kinds
         ]
-        dst.hkeys = [tuple(r) for r in np.round(np.hstack([dst.g_t, dst.w_t[:, None]]), 8).tolist()]
+        dst.hkeys = hyperplane_keys(dst.g_t, dst.w_t)

@@ -51,6 +51,7 @@ from mca_server.offline.mpqp_regions import (
     STEP,
     RegionIndex,
     Scaled,
+    hyperplane_keys,
 )
 from mca_server.offline.mpqp_regions import Region as Region
 from mca_server.offline.problem import MpQp
@@ -242,7 +243,7 @@ class Explorer:
         g, w, fcent = g[mask], w[mask], fcent[mask]
         region.facets, region.law, region.vertices = self._physical(aff, g, w, verts)
         region.g_t, region.w_t, region.kinds, region.centres_t = g, w, fk, fcent
-        region.hkeys = [tuple(r) for r in np.round(np.hstack([g, w[:, None]]), 8).tolist()]
+        region.hkeys = hyperplane_keys(g, w)
         if verts is None:
             self._boxes[idx] = (-np.ones(self.s.n), np.ones(self.s.n))
         else:

@@ -30,6 +30,11 @@ KIND_PRIMAL, KIND_DUAL, KIND_BOX = 0, 1, 2
 KIND_NAMES = ("p", "d", "b")
 
 
+def hyperplane_keys(g: F64, w: F64) -> list[tuple[float, ...]]:
+    """Each row [g_i, w_i] rounded to 8 digits: the key of its hyperplane."""
+    return [tuple(r) for r in np.round(np.hstack([g, w[:, None]]), 8).tolist()]
+
+
 @dataclass
 class Region:
     """One critical region, in physical θ (rows of unit norm) and in normalised t."""

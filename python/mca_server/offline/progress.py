@@ -1,4 +1,4 @@
-"""A one-line progress display on stderr for the offline builder's long steps."""
+"""A one-line progress display on stderr for the mp-QP exploration."""
 
 from __future__ import annotations
 
@@ -9,9 +9,8 @@ import time
 class Progress:
     """Rewrites one stderr line at most every 0.25 s; silent unless enabled."""
 
-    def __init__(self, enabled: bool, label: str = "mpqp") -> None:
+    def __init__(self, enabled: bool) -> None:
         self.enabled = enabled
-        self.label = label
         self.last = 0.0
         self.t0 = time.perf_counter()
 
@@ -21,10 +20,10 @@ class Progress:
         now = time.perf_counter()
         if force or now - self.last > 0.25:
             self.last = now
-            sys.stderr.write(f"\r[{self.label} {now - self.t0:6.1f} s] {text}\033[K")
+            sys.stderr.write(f"\r[mpqp {now - self.t0:6.1f} s] {text}\033[K")
             sys.stderr.flush()
 
     def done(self, text: str) -> None:
         if self.enabled:
-            sys.stderr.write(f"\r[{self.label}] {text}\033[K\n")
+            sys.stderr.write(f"\r[mpqp] {text}\033[K\n")
             sys.stderr.flush()
