@@ -108,14 +108,21 @@ fn every_sample_is_applied_logged_and_every_tick_published_in_order() {
         .iter()
         .map(|r| serde_json::from_slice(&r.data).expect("json"))
         .collect();
-    let reasons: Vec<&str> = rejected
+    // the malformed payload is rejected on the ingest thread, the duplicate when the tick
+    // applies it: either may be logged first
+    let mut reasons: Vec<&str> = rejected
         .iter()
         .map(|v| v["reason"].as_str().unwrap_or(""))
         .collect();
-    assert_eq!(reasons, ["malformed", "duplicate"]);
-    assert_eq!(rejected[0]["bytes"], 10);
+    reasons.sort_unstable();
+    assert_eq!(reasons, ["duplicate", "malformed"]);
+    let malformed = rejected
+        .iter()
+        .find(|v| v["reason"] == "malformed")
+        .expect("the malformed payload's record");
+    assert_eq!(malformed["bytes"], 10);
     assert_eq!(
-        rejected[0]["payload_hex"],
+        malformed["payload_hex"],
         "0001000001".to_owned() + "73686f7274"
     );
     let counts = plane.counts();
