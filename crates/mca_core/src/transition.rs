@@ -11,13 +11,16 @@
 //! `supervisor.park_time_s` ([`fit_budget`]); never above half the acceleration limit or
 //! the velocity limit.
 //!
-//! On the 2-DOF axes the return is **tilt-coordinated** where the rail has room for it
-//! ([`ParkPlan::coordinate`]): the rail's law is
-//! `−g·sin θ + a_ret`, so the specific force felt on the axis, `a + g·sin θ`, is the rail's
-//! own return acceleration `a_ret` (|a_ret| ≤ A) while the tilt comes back at its gentle
-//! rate. Where the rail cannot absorb the tilt's gravity component (a large tilt needs
-//! `g·θ²/(2V)` of rail velocity) the tilt returns uncompensated and the felt force fades at
-//! the tilt's gentle rate from what the cue left; the rail returns on its own budget.
+//! On the 2-DOF axes the return is **tilt-coordinated** as far as the rail has room for it
+//! ([`ParkPlan::coordinate`]): the rail cancels the part of the tilt's gravity component
+//! `g·sin θ` above a felt level `L`: its law is `a = −(g·sin θ − clamp(g·sin θ, −L, L)) +
+//! a_ret`, so the specific force felt on the axis,
+//! `a + g·sin θ`, is `clamp(g·sin θ, −L, L) + a_ret` (|a_ret| ≤ A) while the tilt comes back
+//! at its gentle rate. `L = 0` (full coordination: the felt force is the rail's own return)
+//! wherever the rail has the velocity and the travel for it; otherwise `L` is the least level
+//! whose cancelled part fits (a tilt returning at rate `V` through `Δθ` needs `g·Δθ²/(2V)`
+//! of rail velocity and `g·Δθ³/(3V²)` of travel), so the felt force is held at `L` until the
+//! tilt is below it instead of fading from what the cue left.
 //!
 //! **Engage.** While the reference ramps in, the tilt rate is capped at the same 2.7 °/s, so
 //! the tilt coordination does not rotate the driver perceptibly on the way in.
@@ -27,6 +30,7 @@
 
 use crate::config::DofLimits;
 use crate::platform::DofState;
+use crate::saturation::{Bound, DofBounds};
 
 /// Linear acceleration budget of a park (m/s²): below the 0.3 m/s² perception target.
 pub const PARK_ACC_M_S2: f64 = 0.25;
@@ -41,6 +45,14 @@ pub const BRAKE_SHARE: f64 = 0.8;
 pub const PARK_OMEGA_TIMES: f64 = 24.0;
 /// Budgets never exceed this share of the DOF's acceleration limit.
 pub const MAX_ACC_SHARE: f64 = 0.5;
+/// The simulated coordinated return ([`ParkPlan::coordinate`]) steps at this period (s)
+/// and counts as returned within this share of the rail's limits (the field's tail does
+/// the rest in the remaining share of the park time).
+const RETURN_SIM_DT_S: f64 = 0.04;
+const RETURNED_REL: f64 = 0.02;
+/// The simulated return must fit in this share of `park_time_s` (it is accurate, so the
+/// share is larger than `PARK_TIME_SHARE` of the closed-form estimate).
+const SIMULATED_TIME_SHARE: f64 = 0.75;
 
 /// What a park may use on one DOF.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -51,9 +63,9 @@ pub struct ParkPlan {
     pub vel: f64,
     /// Rate ω of the field's linear part (1/s).
     pub omega: f64,
-    /// 1 if the rail cancels the tilt's gravity component during the park, else 0
-    /// ([`ParkPlan::coordinate`]).
-    pub coordination: f64,
+    /// Felt level `L` (m/s²) above which the rail cancels the tilt's gravity component
+    /// during the park ([`ParkPlan::coordinate`]): 0 cancels all of it, ∞ none.
+    pub felt_level_m_s2: f64,
 }
 
 /// Which budget a DOF starts from.
@@ -113,7 +125,7 @@ pub fn fit_budget(s: DofState, l: &DofLimits, kind: DofKind, park_time_s: f64) -
         acc,
         vel,
         omega: PARK_OMEGA_TIMES / park_time_s,
-        coordination: 0.0,
+        felt_level_m_s2: f64::INFINITY,
     }
 }
 
@@ -126,34 +138,110 @@ impl ParkPlan {
         (4.0 * self.omega * (v_des - s.vel)).clamp(-self.acc, self.acc)
     }
 
-    /// The rail's law on a 2-DOF axis: cancel the tilt's gravity component (model tilt
-    /// `tilt_rad`: felt force `a + g·sin θ`) if the plan coordinates, plus the field's return.
+    /// The rail's law on a 2-DOF axis (model tilt `tilt_rad`: felt force `a + g·sin θ`):
+    /// cancel the tilt's gravity component above the plan's felt level, plus the field's
+    /// return.
     pub fn coordinated(&self, s: DofState, tilt_rad: f64, gravity_m_s2: f64) -> f64 {
-        -self.coordination * gravity_m_s2 * tilt_rad.sin() + self.field(s)
+        let gs = gravity_m_s2 * tilt_rad.sin();
+        let level = self.felt_level_m_s2;
+        -(gs - gs.clamp(-level, level)) + self.field(s)
     }
 
-    /// Decide, at the park's start, whether the rail (this plan, state `lin`, `limits`) can
-    /// cancel the gravity component of a tilt returning under `tilt_plan` from `tilt`: the
-    /// rail velocity it needs, `g·θ²/(2V)` (θ where the tilt would stop, V its rate cap), must
-    /// stay within half the velocity limit, and the travel, `g·θ³/(6V²)`, must fit between
-    /// where the rail stops and 80 % of its limit. Otherwise the tilt returns uncompensated:
-    /// the felt force then fades at the tilt's gentle rate from what the cue left.
+    /// Decide, at the park's start, the felt level above which the rail (this plan, state
+    /// `lin`, `limits`) cancels the gravity component of a tilt returning under `tilt_plan`
+    /// from `tilt`. The tilt stops at θ_s and returns at its rate cap V; cancelling it from
+    /// θ_s down to θ_s − Δθ needs `g·Δθ²/(2V)` of rail velocity, which must stay within half
+    /// the velocity limit, and `g·Δθ³/(3V²)` of travel away from the tilt's side, which must
+    /// fit between where the rail stops and 80 % of its limit. The largest such Δθ sets the
+    /// level `L = g·sin(θ_s − Δθ)`: 0 where the whole tilt can be cancelled.
+    ///
+    /// The closed-form estimate of [`fit_budget`] is conservative (stop, then return) and
+    /// does not know the tilt: the cancelling acceleration often brakes the rail (the cue's
+    /// tilt and the rail's motion tend to point the same way). Where that estimate raised the
+    /// rail's budget, the least budget whose return with the tilt, simulated, fits in
+    /// `SIMULATED_TIME_SHARE · park_time_s` replaces it.
     pub fn coordinate(
         &mut self,
         lin: DofState,
-        l: &DofLimits,
+        b: &DofBounds,
         tilt: DofState,
         tilt_plan: &ParkPlan,
         g: f64,
+        park_time_s: f64,
     ) {
+        let l = &b.limits;
         let a_t = tilt_plan.acc.max(1e-12);
-        let th = (tilt.pos + tilt.vel * tilt.vel.abs() / (2.0 * a_t)).abs();
+        let th_stop = tilt.pos + tilt.vel * tilt.vel.abs() / (2.0 * a_t);
+        let th = th_stop.abs();
         let w = tilt_plan.vel.max(1e-12);
-        let dv = g * th * th / (2.0 * w);
-        let dx = g * th * th * th / (6.0 * w * w);
-        let stop = (lin.pos + lin.vel * lin.vel.abs() / (2.0 * self.acc)).abs();
-        let fits = dv <= 0.5 * l.vel_max && stop + dx <= 0.8 * l.pos_max;
-        self.coordination = if fits { 1.0 } else { 0.0 };
+        // The cancelling acceleration −g·sin θ moves the rail away from the tilt's side.
+        let away = -th_stop.signum();
+        let stop = lin.pos + lin.vel * lin.vel.abs() / (2.0 * self.acc);
+        let room = (0.8 * l.pos_max - away * stop).max(0.0);
+        let by_vel = (2.0 * w * 0.5 * l.vel_max / g).sqrt();
+        let by_room = (3.0 * w * w * room / g).cbrt();
+        let cancelled = th.min(by_vel).min(by_room);
+        self.felt_level_m_s2 = g * (th - cancelled).sin();
+        let base = PARK_ACC_M_S2.min(MAX_ACC_SHARE * l.acc_max);
+        if self.acc <= base {
+            return;
+        }
+        let target = SIMULATED_TIME_SHARE * park_time_s;
+        let fits = |acc: f64| {
+            let plan = ParkPlan { acc, ..*self };
+            plan.coordinated_return_s(lin, b, tilt, tilt_plan, g, target) <= target
+        };
+        // The perception budget first (the common case: one simulation), else bisect
+        // between it and the raised budget if that one fits (six more at most).
+        if fits(base) {
+            self.acc = base;
+            return;
+        }
+        if !fits(self.acc) {
+            return;
+        }
+        let (mut lo, mut hi) = (base, self.acc);
+        for _ in 0..5 {
+            let mid = 0.5 * (lo + hi);
+            if fits(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        self.acc = hi;
+    }
+
+    /// Time (s) until the coordinated return of the rail from `lin` (with the tilt from
+    /// `tilt` under `tilt_plan`) is within `RETURNED_REL` of neutral, simulated at
+    /// `RETURN_SIM_DT_S`; `f64::INFINITY` past `horizon_s` or wherever the rail's saturation
+    /// `b` (braking, velocity limit, viability) would change the law's command, since the felt
+    /// force would then leave the plan's.
+    pub fn coordinated_return_s(
+        &self,
+        lin: DofState,
+        b: &DofBounds,
+        tilt: DofState,
+        tilt_plan: &ParkPlan,
+        g: f64,
+        horizon_s: f64,
+    ) -> f64 {
+        let dt = RETURN_SIM_DT_S;
+        let (mut x, mut th) = (lin, tilt);
+        let steps = (horizon_s / dt).ceil() as usize;
+        let l = &b.limits;
+        for k in 0..steps {
+            if x.pos.abs() <= RETURNED_REL * l.pos_max && x.vel.abs() <= RETURNED_REL * l.vel_max {
+                return k as f64 * dt;
+            }
+            let a = self.coordinated(x, th.pos, g);
+            if b.saturate(x, a, dt).bound != Bound::None {
+                return f64::INFINITY;
+            }
+            th.step(tilt_plan.field(th), dt);
+            x.step(a, dt);
+        }
+        f64::INFINITY
     }
 }
 

@@ -33,9 +33,9 @@ fn park(lin0: DofState, tilt0: DofState, park_time_s: f64) -> (f64, f64, Option<
     let (lb, tb) = surge_bounds();
     let mut lp = fit_budget(lin0, &lb.limits, DofKind::Linear, park_time_s);
     let tp = fit_budget(tilt0, &tb.limits, DofKind::Rotation, park_time_s);
-    lp.coordinate(lin0, &lb.limits, tilt0, &tp, G);
+    lp.coordinate(lin0, &lb, tilt0, &tp, G, park_time_s);
     let gentle = lp.acc == PARK_ACC_M_S2 && tp.vel == PERCEIVED_RATE_RAD_S;
-    let gentle = gentle && lp.coordination == 1.0;
+    let gentle = gentle && lp.felt_level_m_s2 == 0.0;
     let (mut lin, mut th) = (lin0, tilt0);
     let (mut felt, mut rate) = (0.0f64, 0.0f64);
     let n = (park_time_s / DT) as usize;
@@ -91,7 +91,7 @@ fn return_time_matches_a_simulated_field() {
             acc: 0.25,
             vel: 1.5,
             omega: 1e3, // no linear tail: the estimate covers the √ field and the stop
-            coordination: 0.0,
+            felt_level_m_s2: f64::INFINITY,
         };
         let mut s = s0;
         let mut t = 0.0;
@@ -143,6 +143,62 @@ fn park_of_a_tilted_and_displaced_axis_is_below_perception_and_reaches_neutral()
         "a fair share of the end states keep the budgets: {strict} of {}",
         cases.len()
     );
+}
+
+#[test]
+fn a_tilt_too_large_to_cancel_is_held_at_the_least_level_the_rail_fits() {
+    // A large tilt (the felt force 1.2 m/s²) at rest, the rail at rest on the side the
+    // cancellation drives it to: too much for full coordination, not too much for a level.
+    let g_sin = 1.2;
+    let th = DofState {
+        pos: (g_sin / G).asin(),
+        vel: 0.0,
+    };
+    for x in [-1.0, 0.0, 1.0] {
+        let lin = DofState { pos: x, vel: 0.0 };
+        let (lb, tb) = surge_bounds();
+        let mut lp = fit_budget(lin, &lb.limits, DofKind::Linear, 12.0);
+        let tp = fit_budget(th, &tb.limits, DofKind::Rotation, 12.0);
+        lp.coordinate(lin, &lb, th, &tp, G, 12.0);
+        let level = lp.felt_level_m_s2;
+        assert!(level > 0.0 && level < g_sin, "x={x}: level {level}");
+        let (felt, rate, done, _) = park(lin, th, 12.0);
+        assert!(
+            felt <= level + PARK_ACC_M_S2 + 1e-6,
+            "x={x}: felt {felt} above the level {level} + the return"
+        );
+        assert!(
+            felt < g_sin,
+            "x={x}: felt {felt}: the tilt is partly cancelled"
+        );
+        assert!(rate <= RATE_TARGET_RAD_S && done.is_some(), "x={x}");
+    }
+}
+
+#[test]
+fn a_tilt_that_brakes_the_rail_keeps_the_perception_budget() {
+    // The end of a braking to a stop: the rail far out and still moving outwards, the tilt
+    // on the side whose cancellation brakes it. The closed-form estimate (stop, then return)
+    // raises the rail's budget; the simulated coordinated return does not need it.
+    let lin = DofState {
+        pos: 1.5,
+        vel: 0.65,
+    };
+    let th = DofState {
+        pos: (0.658 / G).asin(),
+        vel: 0.0,
+    };
+    let (lb, tb) = surge_bounds();
+    let raised = fit_budget(lin, &lb.limits, DofKind::Linear, 12.0);
+    assert!(raised.acc > PARK_ACC_M_S2, "{raised:?}");
+    let tp = fit_budget(th, &tb.limits, DofKind::Rotation, 12.0);
+    let mut lp = raised;
+    lp.coordinate(lin, &lb, th, &tp, G, 12.0);
+    assert_eq!((lp.acc, lp.felt_level_m_s2), (PARK_ACC_M_S2, 0.0));
+    let (felt, rate, done, gentle) = park(lin, th, 12.0);
+    assert!(gentle && felt <= SF_TARGET_M_S2, "felt {felt}");
+    assert!(rate <= RATE_TARGET_RAD_S);
+    assert!(done.is_some_and(|k| k as f64 * DT <= 12.0));
 }
 
 #[test]

@@ -31,6 +31,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from mca_server.config import Config
+from mca_server.fidelity import rail_lp
 
 FloatArray = NDArray[np.float64]
 
@@ -75,24 +76,12 @@ def axis_bound(f_m_s2: FloatArray, dt_s: float, lim: AxisLimits) -> float:
     ones = sp.bmat([[eye, eye], [eye, eye]], format="csc") * 2.0
     P = sp.block_diag([ones, sp.csc_matrix((2 * n + 2, 2 * n + 2))], format="csc")
     q = np.concatenate([-2.0 * f, -2.0 * f, np.zeros(2 * n + 2)])
-    # equalities: v_{k+1} − v_k − a_k·dt = 0, p_{k+1} − p_k − v_k·dt − a_k·dt²/2 = 0,
-    # v_0 = p_0 = 0
-    k = np.arange(n)
-    rows = np.concatenate([k, k, k, n + k, n + k, n + k, n + k])
-    cols = np.concatenate([iv + k + 1, iv + k, ia + k, ip + k + 1, ip + k, iv + k, ia + k])
-    vals = np.concatenate(
-        [np.ones(n), -np.ones(n), np.full(n, -dt_s), np.ones(n), -np.ones(n),
-         np.full(n, -dt_s), np.full(n, -0.5 * dt_s * dt_s)]
-    )  # fmt: skip
-    dyn = sp.csc_matrix((vals, (rows, cols)), shape=(2 * n, nz))
+    # equalities: the double integrator from v_0 = p_0 = 0
+    dyn = rail_lp.double_integrator(n, dt_s, ia, iv, ip, nz)
     start = sp.csc_matrix(([1.0, 1.0], ([0, 1], [iv, ip])), shape=(2, nz))
     # inequalities |G z| ≤ h as G z ≤ h and −G z ≤ h
     sel = sp.identity(nz, format="csc")
-    diff = sp.csc_matrix(
-        (np.concatenate([np.ones(n), -np.ones(n - 1)]),
-         (np.concatenate([k, k[1:]]), np.concatenate([is_ + k, is_ + k[:-1]]))),
-        shape=(n, nz),
-    )  # fmt: skip
+    diff = rail_lp.first_differences(n, is_, nz)
     G = sp.vstack([sel[ia : ia + n], sel[is_ : is_ + n], sel[iv : iv + n + 1],
                    sel[ip : ip + n + 1], diff], format="csc")  # fmt: skip
     h = np.concatenate(

@@ -239,7 +239,8 @@ SHOWN = (
     "config", "drive", "algorithm", "rmse_sf", "rmse_sf_bound", "rmse_sf_perceived",
     "surge.rmse", "sway.rmse", "surge.delay_s", "sway.delay_s", "sway.false_cue_s",
     "surge.pos_use", "sway.pos_use", "sway.tilt_rate_use", "violations", "engage.sf_dev",
-    "park.sf_start", "park.sf_max", "park.tilt_rate_deg_s", "sway.return_overshoot",
+    "park.sf_start", "park.sf_max", "park.sf_floor", "park.tilt_rate_deg_s",
+    "sway.return_overshoot",
 )  # fmt: skip
 
 

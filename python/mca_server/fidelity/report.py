@@ -384,7 +384,9 @@ def _html(cfg: Config, rep: Report, pngs: dict[str, bytes]) -> str:
         report_tables.summary_table([(d.label, d.rows) for d in rep.drives]),
         "<h2>Engage and park</h2><p>Supervised run of each core algorithm: engage into the "
         "drive's first sample, the drive, then a stale-input park (targets 0.3 m/s², 3 °/s; "
-        "<code>park.sf_start</code> is the felt force the tilt holds when the park starts). "
+        "<code>park.sf_start</code> is the felt force the tilt holds when the park starts; "
+        "<code>park.sf_floor</code>, shown where <code>park.sf_max</code> misses its target, "
+        "is the least any park within the limits could keep from that start). "
         "<code>return_overshoot</code>: the rail's largest swing past neutral the drive did "
         "not ask for, as a share of the excursion before it (target 0.1).</p>",
         report_tables.transitions_table([(d.label, d.rows) for d in rep.drives]),

@@ -21,8 +21,9 @@ VERDICT_AXES = (("surge", "m/s²"), ("sway", "m/s²"), ("heave", "m/s²"), ("yaw
 #: Transition figures, in table order, and their targets (None: no target).
 TRANSITIONS = (
     ("engage.sf_dev", 0.3), ("engage.tilt_rate_deg_s", 3.0), ("park.sf_start", None),
-    ("park.sf_max", 0.3), ("park.tilt_rate_deg_s", 3.0), ("park.time_s", None),
-    ("park.neutral", None), ("surge.return_overshoot", 0.1), ("sway.return_overshoot", 0.1),
+    ("park.sf_max", 0.3), ("park.sf_floor", None), ("park.tilt_rate_deg_s", 3.0),
+    ("park.time_s", None), ("park.neutral", None), ("surge.return_overshoot", 0.1),
+    ("sway.return_overshoot", 0.1),
 )  # fmt: skip
 
 #: A hexapod's actuator figures in the drive table (``actuators_plot.summary``).

@@ -13,6 +13,10 @@ sway ``fy``, heave ``fz - g``):
                           part of the felt force the tilt holds when the park starts, which
                           no rail motion can take away at once (the deviation starts there)
 ``park.sf_max``           max |f_sim| while Parking (neutral: f = 0)
+``park.sf_floor``         where ``park.sf_max`` is above its 0.3 m/s^2 target only: the least
+                          ``park.sf_max`` of surge and sway any park within the limits and the
+                          3 deg/s tilt rate could keep from the state the park starts in
+                          (``fidelity.park_floor``, a linear programme)
 ``park.tilt_rate_deg_s``  max |roll rate|, |pitch rate| while Parking
 ``park.time_s``           time in Parking; ``park.neutral`` 1 if it ended at neutral
 
@@ -34,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mca_server.config import Config
-from mca_server.fidelity import metrics
+from mca_server.fidelity import metrics, park_floor
 
 FloatArray = NDArray[np.float64]
 
@@ -43,6 +47,10 @@ _C = {name: i for i, name in enumerate(metrics.OUT_COLUMNS)}
 _SF = (("fx", 1), ("fy", 2), ("fz", 3))
 #: Excursions smaller than this share of the rail limit are not judged.
 MIN_EXCURSION_SHARE = 0.1
+#: The park's felt-force target (issue 14); above it, the floor is computed.
+PARK_SF_TARGET_M_S2 = 0.3
+#: The 2-DOF axes: (axis, position, velocity, acceleration, felt force) columns.
+_TILTED = (("surge", "x", "vx", "ax", "fx"), ("sway", "y", "vy", "ay", "fy"))
 
 
 def _run_supervised(
@@ -80,6 +88,8 @@ def _run_supervised(
 
 def transition_metrics(cfg: Config, vehicle: FloatArray, algorithm: str) -> dict[str, float]:
     """Engage and stale-input park figures of a core algorithm (module doc)."""
+    from mca_server.online.cue import TICK_RATE_HZ
+
     sim, states = _run_supervised(cfg, vehicle, algorithm)
     st = np.array(states)
     g = metrics.G_M_S2
@@ -98,11 +108,23 @@ def transition_metrics(cfg: Config, vehicle: FloatArray, algorithm: str) -> dict
         tilt = sim[park[0], [_C["roll"], _C["pitch"]]]
         out["park.sf_start"] = float(np.abs(g * np.sin(tilt)).max())
         out["park.sf_max"] = float(np.abs(f_sim[park]).max())
+        if out["park.sf_max"] > PARK_SF_TARGET_M_S2:
+            out["park.sf_floor"] = _park_floor(cfg, sim[park[0]], 1.0 / TICK_RATE_HZ)
         out["park.tilt_rate_deg_s"] = math.degrees(float(tilt_rate[park].max()))
         out["park.time_s"] = len(park) * float(np.median(np.diff(sim[:, 0])))
         out["park.neutral"] = float(states[-1] == "idle" and out["park.time_s"] <
                                     cfg.supervisor.park_time_s)  # fmt: skip
     return out
+
+
+def _park_floor(cfg: Config, row: FloatArray, dt_s: float) -> float:
+    """``park_floor`` of the surge and sway states in the first Parking row: the rail's
+    position and velocity, and the tilt's share of the felt force (``f_sim − a``)."""
+    starts = {
+        axis: (float(row[_C[p]]), float(row[_C[v]]), float(row[_C[f]] - row[_C[a]]))
+        for axis, p, v, a, f in _TILTED
+    }
+    return park_floor.park_floor(cfg, starts, dt_s)
 
 
 def return_overshoot(pos: FloatArray, vehicle_sf: FloatArray, limit: float) -> float:

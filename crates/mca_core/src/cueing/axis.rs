@@ -254,7 +254,14 @@ impl Axis {
         if let Some((s, b)) = self.tilt {
             self.park[1] = transition::fit_budget(s, &b.limits, DofKind::Rotation, park_time_s);
             let tilt_plan = self.park[1];
-            self.park[0].coordinate(self.lin, &l, s, &tilt_plan, self.gravity_m_s2);
+            self.park[0].coordinate(
+                self.lin,
+                &self.lin_bounds,
+                s,
+                &tilt_plan,
+                self.gravity_m_s2,
+                park_time_s,
+            );
         }
     }
 
