@@ -25,6 +25,7 @@ F64 = NDArray[np.float64]
 
 VERT_TOL = 1e-8  # a vertex lies on a hyperplane if within this distance
 DUP_DECIMALS = 10  # rows [g, w] equal when rounded to this many decimals are one halfspace
+NEAR_TOL = 1e-7  # rows [g, w] this close in every entry are near copies (``_facets_by_lp``)
 
 
 def _unique_rows(v: F64) -> F64:
@@ -82,18 +83,32 @@ def _facets_1d(g: F64, w: F64) -> tuple[NDArray[np.bool_], F64, F64]:
     return mask, centres, np.array([[lo], [hi]])
 
 
+def _near_copies(g: F64, w: F64, j: int) -> NDArray[np.bool_]:
+    """The rows of ``g t ≤ w`` within ``NEAR_TOL`` of row ``j`` in every entry of [g, w]
+    (the same constraint at several steps of the horizon, apart by rounding), row j too."""
+    gw = np.hstack([g, w[:, None]])
+    out: NDArray[np.bool_] = np.max(np.abs(gw - gw[j]), axis=1) <= NEAR_TOL
+    return out
+
+
 def _facets_by_lp(g: F64, w: F64) -> tuple[NDArray[np.bool_], F64]:
-    """Facet mask and facet centres with Clarabel LPs (fallback)."""
+    """Facet mask and facet centres with Clarabel LPs (fallback). A row is a facet if the
+    region grows when it is relaxed; its near copies (``_near_copies``) are relaxed with it,
+    since each copy alone is held by the others and every copy would be dropped, and they
+    are left out of its facet-centre LP, which they would squeeze to a radius of ~0. The
+    rows of a facet group are all kept: near copies are redundant to ~1e-10, a dropped
+    facet enlarges the region and its law is then applied where it is wrong."""
     m, n = g.shape
     mask = np.zeros(m, dtype=bool)
     centres = np.zeros_like(g)
     for j in range(m):
+        copies = _near_copies(g, w, j)
         w2 = w.copy()
-        w2[j] += 1.0
+        w2[copies] += 1.0
         res = solve_lp(-g[j], g, w2)
         if res.status == "optimal" and -res.value > w[j] + 1e-8:
             # centre of the facet: Chebyshev ball of the facet inside its hyperplane
-            others = np.delete(np.arange(m), j)
+            others = np.flatnonzero(~copies)
             ge = np.vstack([g[others], g[j : j + 1], -g[j : j + 1]])
             we = np.concatenate([w[others], [w[j], -w[j]]])
             norms = np.linalg.norm(g[others] - np.outer(g[others] @ g[j], g[j]), axis=1)
