@@ -127,12 +127,14 @@ def _park_floor(cfg: Config, row: FloatArray, dt_s: float) -> float:
     return park_floor.park_floor(cfg, starts, dt_s)
 
 
-def return_overshoot(pos: FloatArray, vehicle_sf: FloatArray, limit: float) -> float:
-    """The largest unasked swing past neutral as a share of the excursion before it."""
+def worst_swing(pos: FloatArray, vehicle_sf: FloatArray, limit: float) -> tuple[float, int, int]:
+    """(share, peak, end) of the largest unasked swing past neutral: its share of the
+    excursion before it, the tick of that excursion's peak and the tick where the swing's
+    own excursion ends; (0.0, -1, -1) if there is none."""
     sign = np.sign(pos)
     nz = np.flatnonzero(sign)
     if len(nz) == 0:
-        return 0.0
+        return 0.0, -1, -1
     # Exact zeros belong to the excursion before them (the first ones to the first).
     last = np.maximum.accumulate(np.where(sign != 0, np.arange(len(sign)), -1))
     sign = sign[np.where(last >= 0, last, nz[0])]
@@ -140,15 +142,23 @@ def return_overshoot(pos: FloatArray, vehicle_sf: FloatArray, limit: float) -> f
     bounds = [0, *cuts.tolist(), len(pos)]
     segs = [(bounds[i], bounds[i + 1]) for i in range(len(bounds) - 1)]
     peaks = [float(np.abs(pos[a:b]).max()) if b > a else 0.0 for a, b in segs]
-    worst = 0.0
+    worst = (0.0, -1, -1)
     for i in range(len(segs) - 1):
         if peaks[i] < MIN_EXCURSION_SHARE * limit:
             continue
         a, b = segs[i + 1]
         if np.abs(vehicle_sf[a:b]).max() >= metrics.SF_THRESHOLD_M_S2:
             continue  # the drive asked for that side
-        worst = max(worst, peaks[i + 1] / peaks[i])
+        share = peaks[i + 1] / peaks[i]
+        if share > worst[0]:
+            a0, b0 = segs[i]
+            worst = (share, a0 + int(np.argmax(np.abs(pos[a0:b0]))), b)
     return worst
+
+
+def return_overshoot(pos: FloatArray, vehicle_sf: FloatArray, limit: float) -> float:
+    """The largest unasked swing past neutral as a share of the excursion before it."""
+    return worst_swing(pos, vehicle_sf, limit)[0]
 
 
 def overshoot_metrics(vehicle: FloatArray, sim: FloatArray, cfg: Config) -> dict[str, float]:
