@@ -9,7 +9,9 @@
 //! target), `V = 2.7 °/s` on the tilt and yaw DOFs (below the 3 °/s target) — and are raised
 //! only as far as needed for the estimated return to fit in 60 % of
 //! `supervisor.park_time_s` ([`fit_budget`]); never above half the acceleration limit or
-//! the velocity limit.
+//! the velocity limit. On a 2-DOF axis a rail budget so raised is checked once more by
+//! simulating the return with its tilt through the saturation, and lowered to the least
+//! that returns in 75 % of `park_time_s` ([`ParkPlan::coordinate`]).
 //!
 //! On the 2-DOF axes the return is **tilt-coordinated** as far as the rail has room for it
 //! ([`ParkPlan::coordinate`]): the rail cancels the part of the tilt's gravity component
@@ -217,7 +219,7 @@ impl ParkPlan {
     /// `RETURN_SIM_DT_S`; `f64::INFINITY` past `horizon_s` or wherever the rail's saturation
     /// `b` (braking, velocity limit, viability) would change the law's command, since the felt
     /// force would then leave the plan's.
-    pub fn coordinated_return_s(
+    fn coordinated_return_s(
         &self,
         lin: DofState,
         b: &DofBounds,

@@ -11,7 +11,7 @@ sway ``fy``, heave ``fz - g``):
 ``engage.tilt_rate_deg_s`` max |roll rate|, |pitch rate| while Engaging
 ``park.sf_start``         max |g sin(tilt)| of surge and sway on the first Parking tick: the
                           part of the felt force the tilt holds when the park starts, which
-                          no rail motion can take away at once (the deviation starts there)
+                          the park cancels with the rail as far as the rail has room for it
 ``park.sf_max``           max |f_sim| while Parking (neutral: f = 0)
 ``park.sf_floor``         where ``park.sf_max`` is above its 0.3 m/s^2 target only: the least
                           ``park.sf_max`` of surge and sway any park within the limits and the
