@@ -4,7 +4,9 @@ Written from docs/saturation.md and the seed, not called by the product: it re-d
 ``crates/mca_core/src/{cueing,saturation,braking,platform}.rs`` for offline, unsupervised
 cueing (state Running, ramp 1): per tick and axis, θ from the platform state and the held
 reference (surge ``fx``, sway ``fy``, heave ``fz - g``, yaw ``r``), clamped into the table's
-box; the law's first move; the seed's bounds (braking law of table 2 or eq. 12/14, the
+box; the law's first move; the cue guard (the rail's move cut so that the cue, with the
+tilt's ``g·sin θ``, lies between 0 and the reference widened by ``cue_margin``; not on yaw);
+the seed's bounds (braking law of table 2 or eq. 12/14, the
 velocity-limit law, ±a_max) and the viability guard; exact double-integrator integration at
 the tick. ``tests/test_baselines.py`` checks that the core (and the core with an external
 law, ``_core.Cueing.run_with_law``) reproduces it, and that ``_core.axis_bounds`` saturates
@@ -191,7 +193,13 @@ def run(
             u, feasible = law(axis, theta)
             st.infeasible += int(not feasible)
             lin_dof, tilt_dof = dd[axis]
-            a_lin, _ = lin_dof.saturate(x, v, float(u[0]), tick_dt_s)
+            u_lin = float(u[0])
+            if axis != "yaw":  # the cue guard: the cue between 0 and the reference, ± margin
+                m = cfg.cueing[axis].cue_margin
+                felt = g * math.sin(tilt[axis][0]) if axis in tilt else 0.0
+                r = float(refs[axis])
+                u_lin = min(max(u_lin + felt, min(r, 0.0) - m), max(r, 0.0) + m) - felt
+            a_lin, _ = lin_dof.saturate(x, v, u_lin, tick_dt_s)
             a_tilt = 0.0
             if tilt_dof is not None:
                 th, om = tilt[axis]

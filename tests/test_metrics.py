@@ -63,6 +63,13 @@ def _sim_from(t: np.ndarray, fx: np.ndarray, x: np.ndarray) -> np.ndarray:
     return sim
 
 
+def test_excess_is_the_cue_beyond_the_vehicle_or_against_it() -> None:
+    v = np.array([1.0, 1.0, -2.0, 0.0, 3.0, -1.0])
+    s = np.array([0.5, 1.4, -2.5, 0.3, -0.2, 0.0])
+    # under the vehicle: 0; beyond it: the difference; from a still vehicle or against it: |s|
+    assert np.allclose(metrics.excess(v, s), [0.0, 0.4, 0.5, 0.3, 0.2, 0.0])
+
+
 def test_axis_metrics_of_a_scaled_and_delayed_cue() -> None:
     cfg = config.default()
     dt = 1e-3
@@ -86,6 +93,8 @@ def test_axis_metrics_of_a_scaled_and_delayed_cue() -> None:
     # Opposite-sign cue: false cues for most of the time where both exceed 0.15 m/s^2.
     m2 = metrics.evaluate(vehicle, _sim_from(t, -ax, x), cfg)
     assert m2["axes"]["surge"]["false_cue_share"] > 0.6  # type: ignore[index]
+    assert abs(m2["axes"]["surge"]["excess_max"] - 1.0) < 1e-3  # type: ignore[index]
+    assert abs(surge["excess_max"] - 0.5 * math.sin(np.pi * 0.1)) < 1e-3  # the lag's crossings
     assert math.isclose(m2["axes"]["surge"]["corr"], -1.0, rel_tol=1e-9)  # type: ignore[index]
 
 

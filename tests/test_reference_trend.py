@@ -149,11 +149,12 @@ def test_the_core_hands_the_table_the_filtered_rate_of_its_reference(trend_cfg) 
         thetas = np.array(law.thetas[axis])
         box = table.axis(axis)
         ref = thetas[:, 4]
-        want = np.clip(
-            baselines.reference_rate(ref, dt_s, trend_cfg.cueing[axis].reference_rate_filter_s),
-            box.theta_min[5],
-            box.theta_max[5],
-        )
+        c = trend_cfg.cueing[axis]
+        rate = baselines.reference_rate(ref, dt_s, c.reference_rate_filter_s)
+        # cut so that the level the trend predicts, r + τ·r', stays in the reference box
+        tau, lim = c.reference_trend_s, c.reference_limit
+        rate = np.minimum(np.maximum(rate, (-lim - ref) / tau), (lim - ref) / tau)
+        want = np.clip(rate, box.theta_min[5], box.theta_max[5])
         assert np.abs(thetas[:, 5] - want).max() <= 1e-9 * (1.0 + np.abs(want).max()), axis
     assert np.abs(np.array(law.thetas["sway"])[:, 5]).max() > 1.0  # a lane change has a trend
 

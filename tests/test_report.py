@@ -55,6 +55,7 @@ def test_report_files_and_content(built: report.Report) -> None:
     # The verdict per axis leads each drive; the full metrics are folded; transitions rows.
     assert text.count("<th class='l'>next best</th>") == 1 and "<details>" in text
     assert "Engage and park" in text and "park.sf_max" in text
+    assert text.count("beyond the vehicle, mpc") == 1 and "excess_max" in text
     rows = {r["algorithm"]: r for r in built.drives[0].rows}
     assert set(rows) == {"mpc", "washout", "washout_tuned"}
     assert rows["mpc"]["violations"] == 0.0 and rows["washout_tuned"]["violations"] == 0.0

@@ -88,6 +88,9 @@ class AxisCueing:
     reference_rate_limit: float = 30.0
     #: Online: time constant of the first-order filter that estimates r'_0 (s).
     reference_rate_filter_s: float = 0.05
+    #: Online: the cue guard's margin (m/s²): the MPC's cue stays between 0 and the
+    #: reference, widened by this (surge, sway, heave).
+    cue_margin: float = 0.15
 
 
 @dataclass(frozen=True)
@@ -439,6 +442,7 @@ def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
         reference_trend_s=v["reference_trend_s"],
         reference_rate_limit=v["reference_rate_limit"],
         reference_rate_filter_s=v["reference_rate_filter_s"],
+        cue_margin=v["cue_margin"],
     )
 
 

@@ -80,6 +80,16 @@ CUEING_COMMON = {
     "reference_rate_filter_s": Key(
         0.05, 0.001, 1.0, "s", "online: time constant of the first-order filter of r'_0"
     ),
+    # the seed's Table 3 perception threshold of specific force (docs/saturation.md §1)
+    "cue_margin": Key(
+        0.15,
+        0.0,
+        100.0,
+        "m/s^2",
+        "online cue guard of an MPC axis: its cue is kept between 0 and the reference, "
+        "widened by this margin, before the saturation logic (surge, sway, heave; not used on "
+        "yaw; 100: off)",
+    ),
 }
 CUEING_TILT = {
     "tilt_braking_time_s": Key(1.0, 0.05, 10.0, "s", "braking time of the tilt condition"),

@@ -108,6 +108,14 @@ pub struct AxisCueing {
     /// table with a trend parameter (s; `reference_rate_filter_s`, absent from a config
     /// without a trend: [`DEFAULT_REFERENCE_RATE_FILTER_S`]).
     pub reference_rate_filter_s: f64,
+    /// τ of the table's trend predictor (s; `reference_trend_s`, absent from a config
+    /// without a trend: 0). Online it keeps the predicted level `r + τ·r'` inside the
+    /// reference box (`cueing::axis`).
+    pub reference_trend_s: f64,
+    /// The cue guard's margin (m/s²; `cue_margin`): an MPC axis's cue is kept between 0
+    /// and the reference, widened by this, before the saturation logic. Absent (a table
+    /// written before the key): infinite, no guard. Not used on yaw.
+    pub cue_margin_m_s2: f64,
 }
 
 /// `cueing.<axis>.reference_rate_filter_s` where the config has no trend (and no key).
@@ -276,6 +284,14 @@ fn axis_cueing(root: &Value, axis: &str) -> Result<AxisCueing, CoreError> {
         reference_rate_filter_s: match node(root, &key("reference_rate_filter_s")) {
             Ok(_) => positive(root, &key("reference_rate_filter_s"))?,
             Err(_) => DEFAULT_REFERENCE_RATE_FILTER_S,
+        },
+        reference_trend_s: match node(root, &key("reference_trend_s")) {
+            Ok(_) => non_negative(root, &key("reference_trend_s"))?,
+            Err(_) => 0.0,
+        },
+        cue_margin_m_s2: match node(root, &key("cue_margin")) {
+            Ok(_) => non_negative(root, &key("cue_margin"))?,
+            Err(_) => f64::INFINITY,
         },
     })
 }

@@ -155,9 +155,10 @@ mod tests {
         assert_eq!(counters.accepted, 41);
         assert_eq!(counters.ticks, 2001);
         // Step at t = 1.5 s: the tick at 1.499 s still sees 0, the tick at 1.5 s sees 0.3
-        // (region 1 law: 1.5 · 2 · 0.3 = 0.9 m/s² at neutral).
+        // (region 1 law: 1.5 · 2 · 0.3 = 0.9 m/s² at neutral, which the cue guard cuts to
+        // the reference plus its margin, 0.3 + 0.15).
         assert_eq!(out[499][col::ACC], 0.0);
-        assert!((out[500][col::ACC] - 0.9).abs() < 1e-12);
+        assert!((out[500][col::ACC] - 0.45).abs() < 1e-12);
         let mut bad = vehicle.clone();
         bad[5][0] = bad[4][0];
         let e = cue_drive(&table, Algorithm::ExplicitMpc, DT, &bad, &mut out).unwrap_err();

@@ -238,6 +238,7 @@ def make_jobs(
 SHOWN = (
     "config", "drive", "algorithm", "rmse_sf", "rmse_sf_bound", "rmse_sf_perceived",
     "surge.rmse", "sway.rmse", "surge.delay_s", "sway.delay_s", "sway.false_cue_s",
+    "surge.excess_max", "sway.excess_max",
     "surge.pos_use", "sway.pos_use", "sway.tilt_rate_use", "violations", "engage.sf_dev",
     "park.sf_start", "park.sf_max", "park.sf_floor", "park.tilt_rate_deg_s",
     "sway.return_overshoot",

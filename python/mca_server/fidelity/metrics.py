@@ -14,6 +14,10 @@ canal-perceived versions (``mca_server.fidelity.vestibular``). Per axis:
 ``false_cue_s``     time with the perceived sim and vehicle of opposite sign while both exceed
                     the threshold (0.15 m/s^2 specific force, seed Table 3; 2 deg/s rate)
 ``false_cue_share`` the same as a share of the drive
+``excess_max``      the largest cue beyond the vehicle's own signal, raw: where the two have
+                    the same sign ``|sim| - |vehicle|``, where they differ ``|sim|`` (0 if the
+                    cue never exceeds the vehicle); a wrong-way or overshooting spike
+``excess_s``        time with that excess above the threshold of ``false_cue_s``
 ``pos_use``         max |position| / limit of the linear DOF (heave: z; yaw: yaw angle)
 ``vel_use``         max |velocity| / limit
 ``tilt_use``        max |tilt angle| / limit (surge: pitch, sway: roll; roll/pitch rows: the
@@ -145,6 +149,14 @@ def false_cue_mask(
     )
 
 
+def excess(vehicle: FloatArray, sim: FloatArray) -> FloatArray:
+    """Per tick, how far the cue goes beyond the vehicle's signal (>= 0): ``|sim| -
+    |vehicle|`` where both have the same sign (or the vehicle is 0), ``|sim|`` where the
+    signs differ."""
+    same = np.sign(sim) * np.sign(vehicle) >= 0.0
+    return np.maximum(np.where(same, np.abs(sim) - np.abs(vehicle), np.abs(sim)), 0.0)
+
+
 def resample_vehicle(vehicle: FloatArray, t_s: FloatArray) -> FloatArray:
     """Vehicle rows at the simulator's times by zero-order hold (what the core sees)."""
     idx = np.searchsorted(vehicle[:, 0], t_s + 1e-9, side="right") - 1
@@ -182,6 +194,9 @@ def axis_metrics(
             "false_cue_s": float(fc.sum()) * dt,
             "false_cue_share": float(fc.mean()),
         }
+        ex = excess(v, s)
+        row["excess_max"] = float(ex.max())
+        row["excess_s"] = float(np.count_nonzero(ex > thr)) * dt
         row.update(workspace(axis, sim, config, dt))
         out[axis] = row
     return out

@@ -379,7 +379,9 @@ def _html(cfg: Config, rep: Report, pngs: dict[str, bytes]) -> str:
         f" Generated in {rep.elapsed_s:.1f} s. Metrics: <code>mca_server.metrics</code>; "
         "perceived = otolith model of Telban &amp; Cardullo (K=0.4, τa=13.2 s, τL=5.33 s, "
         "τs=0.66 s); false cue = perceived sim and vehicle of opposite sign, both above "
-        "0.15 m/s². Raw numbers: <code>metrics.csv</code>, <code>omct.json</code>.</p>",
+        "0.15 m/s²; beyond the vehicle = the largest raw cue past the vehicle's own signal (the "
+        "difference of magnitudes where both have the same sign, the cue's magnitude where "
+        "they differ). Raw numbers: <code>metrics.csv</code>, <code>omct.json</code>.</p>",
         "<h2>Summary</h2>",
         report_tables.summary_table([(d.label, d.rows) for d in rep.drives]),
         "<h2>Engage and park</h2><p>Supervised run of each core algorithm: engage into the "

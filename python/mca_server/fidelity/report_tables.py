@@ -31,12 +31,12 @@ HEXAPOD_METRICS = ("length_min_m", "length_max_m", "rate_max_m_s", "stroke_used"
 
 DRIVE_METRICS = (
     ("summary", ("rmse_sf", "rmse_sf_perceived", "violations", "duration_s")),
-    ("surge", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "pos_use",
-               "vel_use", "tilt_use", "tilt_rate_use", "bound_pos", "bound_vel", "bound_acc",
-               "bound_tilt", "bound_tilt_rate", "bound_tilt_acc")),
-    ("sway", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "pos_use", "vel_use",
-              "tilt_use", "tilt_rate_use", "bound_pos", "bound_vel", "bound_acc", "bound_tilt",
-              "bound_tilt_rate", "bound_tilt_acc")),
+    ("surge", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "excess_max",
+               "excess_s", "pos_use", "vel_use", "tilt_use", "tilt_rate_use", "bound_pos",
+               "bound_vel", "bound_acc", "bound_tilt", "bound_tilt_rate", "bound_tilt_acc")),
+    ("sway", ("rmse", "rmse_perceived", "corr", "delay_s", "false_cue_s", "excess_max",
+              "excess_s", "pos_use", "vel_use", "tilt_use", "tilt_rate_use", "bound_pos",
+              "bound_vel", "bound_acc", "bound_tilt", "bound_tilt_rate", "bound_tilt_acc")),
     ("surge", tuple(f"core_bound_{b}" for b in metrics.BOUND_NAMES[1:])
               + tuple(f"core_tilt_bound_{b}" for b in metrics.BOUND_NAMES[1:])),
     ("sway", tuple(f"core_bound_{b}" for b in metrics.BOUND_NAMES[1:])
@@ -89,7 +89,8 @@ def summary_table(drives: Sequence[tuple[str, Sequence[Row]]]) -> str:
 
 
 def verdict(rows: Sequence[Row]) -> list[dict[str, object]]:
-    """Per axis: winner, its RMSE, the runner-up and the ratio, false cues (winner, mpc)."""
+    """Per axis: winner, its RMSE, the runner-up and the ratio, false cues and the largest cue
+    beyond the vehicle's signal (winner, mpc)."""
     out = []
     for axis, unit in VERDICT_AXES:
         ranked = sorted(
@@ -109,6 +110,8 @@ def verdict(rows: Sequence[Row]) -> list[dict[str, object]]:
             if second else math.nan,
             "false_cue_s": _num(win, f"{axis}.false_cue_s"),
             "mpc_false_cue_s": _num(mpc, f"{axis}.false_cue_s") if mpc else math.nan,
+            "excess_max": _num(win, f"{axis}.excess_max"),
+            "mpc_excess_max": _num(mpc, f"{axis}.excess_max") if mpc else math.nan,
         })  # fmt: skip
     return out
 
@@ -116,13 +119,16 @@ def verdict(rows: Sequence[Row]) -> list[dict[str, object]]:
 def verdict_table(rows: Sequence[Row]) -> str:
     out = ["<table><tr><th class='l'>axis</th><th class='l'>best</th><th>RMSE</th>"
            "<th class='l'>next best</th><th>best / next</th><th>false cue of best (s)</th>"
-           "<th>false cue of mpc (s)</th></tr>"]  # fmt: skip
+           "<th>false cue of mpc (s)</th><th>beyond the vehicle, best</th>"
+           "<th>beyond the vehicle, mpc</th></tr>"]  # fmt: skip
     for v in verdict(rows):
         out.append(
             f"<tr><td class='l'>{v['axis']}</td><td class='l'><b>{html.escape(str(v['winner']))}"
             f"</b></td><td>{fmt(v['rmse'])} {v['unit']}</td><td class='l'>"
             f"{html.escape(str(v['runner_up']))}</td><td>{fmt(v['ratio'])}</td>"
-            f"<td>{fmt(v['false_cue_s'])}</td><td>{fmt(v['mpc_false_cue_s'])}</td></tr>"
+            f"<td>{fmt(v['false_cue_s'])}</td><td>{fmt(v['mpc_false_cue_s'])}</td>"
+            f"<td>{fmt(v['excess_max'])} {v['unit']}</td>"
+            f"<td>{fmt(v['mpc_excess_max'])} {v['unit']}</td></tr>"
         )
     out.append("</table>")
     return "\n".join(out)

@@ -1,7 +1,7 @@
 //! One cueing axis: its drive (explicit MPC table, classical washout or off), its linear
 //! and tilt DOF with their bounds, and the law of each supervisor mode, clamped.
 
-use super::reference_rate::ReferenceRate;
+use super::reference_rate::{cut_to_box, ReferenceRate};
 use super::{Algorithm, FirstMove};
 use crate::config::{AxisModel, DofLimits, OnlineConfig, CUEING_AXES, SURGE, YAW};
 use crate::locate::Location;
@@ -66,6 +66,11 @@ pub(super) struct Axis {
     /// Where the last point location of the cue ended (a table with neighbour lists walks
     /// from it: `walk.rs`); reset outside the cue.
     pub(super) walk: WalkState,
+    /// The reference box's half width and the trend's τ (`reference_trend_s`) of an MPC
+    /// axis with a trend parameter: the predicted level `r + τ·r'` is kept in the box.
+    trend_box: Option<(f64, f64)>,
+    /// The cue guard's margin (m/s²; infinite: no guard, as on yaw and non-MPC axes).
+    pub(super) cue_margin_m_s2: f64,
 }
 
 fn soft(u: f64, l: &DofLimits) -> f64 {
@@ -87,6 +92,19 @@ fn mode_law(mode: Mode, s: DofState, b: &DofBounds, dt_s: f64) -> f64 {
         Mode::Hold => soft(-s.vel / HOLD_TAU_S, &b.limits),
         Mode::Stop => b.stop_command(s, dt_s),
         Mode::Cue { .. } => 0.0,
+    }
+}
+
+/// The rate θ carries: the estimate `rate`, cut so that the level the trend predicts,
+/// `reference + τ·rate`, stays inside the reference box ±R the table was built for
+/// (`trend_box` = (R, τ); None: no trend). At a sharp onset (braking: −3 m/s² and the box's
+/// −30 m/s³ in the first 0.1 s) the raw trend predicts −12 m/s², a level beyond the box, and
+/// the MPC answers it by moving the rail the wrong way first to make room
+/// (docs/saturation.md §1).
+fn table_rate(trend_box: Option<(f64, f64)>, reference: f64, rate: f64) -> f64 {
+    match trend_box {
+        Some((limit, tau_s)) => cut_to_box(rate, reference, limit, tau_s),
+        None => rate,
     }
 }
 
@@ -132,9 +150,29 @@ impl Axis {
         self.tilt.map(|(s, _)| s).unwrap_or_default()
     }
 
-    /// The reference's filtered rate as of the last cue tick (0 without a trend).
-    pub(super) fn reference_rate(&self) -> f64 {
-        self.reference_rate.map_or(0.0, |r| r.rate())
+    /// The reference's filtered rate as of the last cue tick (0 without a trend), as the
+    /// table reads it for `reference` (`table_rate`).
+    pub(super) fn reference_rate(&self, reference: f64) -> f64 {
+        let rate = self.reference_rate.map_or(0.0, |r| r.rate());
+        table_rate(self.trend_box, reference, rate)
+    }
+
+    /// The cue guard: the rail's law `a` cut so that the cue it gives with the tilt's
+    /// `g·sin θ` lies between 0 and `reference`, widened by the margin. The MPC's plan may
+    /// cue the wrong way or beyond the vehicle to prepare what it predicts; the guard keeps
+    /// such a cue under the perception threshold. The saturation logic acts after it, so
+    /// the limits still come first (docs/saturation.md §1).
+    fn guard_cue(&self, a: f64, reference: f64) -> f64 {
+        let m = self.cue_margin_m_s2;
+        if !m.is_finite() {
+            return a;
+        }
+        let felt = self
+            .tilt
+            .map_or(0.0, |(s, _)| self.gravity_m_s2 * s.pos.sin());
+        let lo = reference.min(0.0) - m;
+        let hi = reference.max(0.0) + m;
+        (a + felt).max(lo).min(hi) - felt
     }
 
     /// Law accelerations (linear, tilt) and the table location, for `Mode::Cue`. An MPC
@@ -146,13 +184,14 @@ impl Axis {
         dt_s: f64,
         law: Option<(usize, &mut (dyn FirstMove + 'a))>,
     ) -> (f64, Option<f64>, Option<(u32, bool)>) {
-        let (lin, tilt) = (self.lin, self.tilt_state());
+        let (lin, tilt, trend_box) = (self.lin, self.tilt_state(), self.trend_box);
         match &mut self.drive {
             Drive::Mpc(t) => {
-                let rate = self
+                let raw = self
                     .reference_rate
                     .as_mut()
                     .map_or(0.0, |r| r.update(reference));
+                let rate = table_rate(trend_box, reference, raw);
                 let (u, loc) = match law {
                     Some((axis, law)) => {
                         let theta = theta_of(t, lin, tilt, reference, rate);
@@ -207,7 +246,11 @@ impl Axis {
                     None,
                     None,
                 ),
-                _ => self.cue_law(ramp * reference, dt_s, law),
+                _ => {
+                    let r = ramp * reference;
+                    let (lin_law, tilt_law, loc) = self.cue_law(r, dt_s, law);
+                    (self.guard_cue(lin_law, r), tilt_law, loc)
+                }
             },
             Mode::Park { .. } => (self.park_law(), None, None),
             m => (mode_law(m, self.lin, &self.lin_bounds, dt_s), None, None),
@@ -315,6 +358,8 @@ pub(super) fn build_axis(
     };
     let mut tilt_sign = if i == SURGE { -1.0 } else { 1.0 };
     let mut reference_rate = None;
+    let mut trend_box = None;
+    let mut cue_margin_m_s2 = f64::INFINITY;
     let drive = match model {
         AxisModel::Off => Drive::Off,
         AxisModel::Washout => {
@@ -361,6 +406,12 @@ pub(super) fn build_axis(
             }
             if t.n_theta == want.0 + 1 {
                 reference_rate = Some(ReferenceRate::new(c.reference_rate_filter_s, dt_s));
+                if c.reference_trend_s > 0.0 {
+                    trend_box = Some((c.reference_limit_m_s2, c.reference_trend_s));
+                }
+            }
+            if i != YAW {
+                cue_margin_m_s2 = c.cue_margin_m_s2;
             }
             Drive::Mpc(Box::new(t.clone()))
         }
@@ -380,5 +431,7 @@ pub(super) fn build_axis(
         gravity_m_s2: cfg.mpc.gravity_m_s2,
         reference_rate,
         walk: WalkState::default(),
+        trend_box,
+        cue_margin_m_s2,
     })
 }

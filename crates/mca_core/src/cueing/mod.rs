@@ -239,7 +239,7 @@ impl Cueing {
         let refs = self.references();
         for (axis, &reference) in self.axes.iter().zip(&refs) {
             if let Drive::Mpc(t) = &axis.drive {
-                let rate = axis.reference_rate();
+                let rate = axis.reference_rate(reference);
                 let mut walk = axis.walk; // a copy: warming changes nothing
                 let law = mpc_law(t, axis.lin, axis.tilt_state(), reference, rate, &mut walk);
                 std::hint::black_box(law);

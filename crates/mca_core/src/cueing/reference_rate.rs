@@ -46,9 +46,30 @@ impl ReferenceRate {
     }
 }
 
+/// `rate` cut so that the level a trend of `tau_s` predicts from it, `reference + τ·rate`,
+/// lies in `[−limit, limit]` (the reference box). NaN-free inputs give a finite result; no
+/// panic on any input (min/max, not clamp).
+pub(super) fn cut_to_box(rate: f64, reference: f64, limit: f64, tau_s: f64) -> f64 {
+    rate.max((-limit - reference) / tau_s)
+        .min((limit - reference) / tau_s)
+}
+
 #[cfg(test)]
 mod tests {
-    use super::ReferenceRate;
+    use super::{cut_to_box, ReferenceRate};
+
+    #[test]
+    fn the_cut_keeps_the_predicted_level_in_the_box() {
+        // braking onset: r = −3, r' = −30, τ = 0.3 → −12 predicted; cut to −6
+        let rate = cut_to_box(-30.0, -3.0, 6.0, 0.3);
+        assert!((rate - (-10.0)).abs() < 1e-12, "{rate}");
+        assert!((-3.0 + 0.3 * rate + 6.0).abs() < 1e-12);
+        // inside the box: unchanged, either sign
+        assert_eq!(cut_to_box(4.0, 1.0, 6.0, 0.3), 4.0);
+        assert_eq!(cut_to_box(-4.0, 1.0, 6.0, 0.3), -4.0);
+        // a reference beyond the box: the rate may only bring it back
+        assert!(cut_to_box(1.0, 7.0, 6.0, 0.3) <= (6.0 - 7.0) / 0.3 + 1e-12);
+    }
 
     #[test]
     fn a_ramp_reads_its_slope_after_the_filter_settles() {

@@ -49,10 +49,15 @@ fn first_tick_applies_the_law_and_composes_the_specific_force() {
     let mut out = PlatformCommand::default();
     c.push_input(&sample(1, [-0.5, 0.0, 9.80665], 0.0));
     c.tick(&mut out);
-    // At neutral: u_lin = 2·ref = −1 (inside every bound; table 2 allows
-    // √(2·u_thd·x_max)/T = 1.07 m/s² from rest), fx = ax − g sin(pitch) = −1.
-    assert_eq!(out.row[col::ACC], -1.0);
-    assert_eq!(out.row[col::FORCE], -1.0);
+    // At neutral: u_lin = 2·ref = −1, a cue beyond the vehicle's −0.5 that the cue guard
+    // cuts to ref − margin = −0.65 (inside every bound; table 2 allows
+    // √(2·u_thd·x_max)/T = 1.07 m/s² from rest), fx = ax − g sin(pitch) = −0.65.
+    assert!(
+        (out.row[col::ACC] + 0.65).abs() < 1e-12,
+        "{}",
+        out.row[col::ACC]
+    );
+    assert_eq!(out.row[col::FORCE], out.row[col::ACC]);
     assert_eq!(out.row[col::FORCE + 2], 9.80665);
     for _ in 0..2000 {
         c.tick(&mut out);
@@ -64,6 +69,54 @@ fn first_tick_applies_the_law_and_composes_the_specific_force() {
     let fx = out.row[col::ACC] - 9.80665 * pitch.sin();
     assert_eq!(out.row[col::FORCE], fx);
     assert_eq!(COMMAND_COLUMNS[col::FORCE], "fx");
+}
+
+/// The synthetic table's config with `cue_margin` set on every cueing axis.
+fn mpc_with_margin(margin: f64) -> Cueing {
+    let mut table = synth_table();
+    for axis in ["surge", "sway", "heave", "yaw"] {
+        table.config["cueing"][axis]["cue_margin"] = serde_json::json!(margin);
+    }
+    Cueing::new(&table, Algorithm::ExplicitMpc, DT, false).unwrap()
+}
+
+#[test]
+fn the_cue_guard_keeps_the_cue_between_zero_and_the_reference_unless_a_bound_acts() {
+    let (g, m) = (9.80665, 0.15);
+    let mut guarded = mpc_with_margin(m);
+    let mut free = mpc_with_margin(100.0);
+    let (mut out, mut out_free) = (PlatformCommand::default(), PlatformCommand::default());
+    let mut cut = 0;
+    for (k, s) in drive(4000).iter().enumerate() {
+        guarded.push_input(s);
+        free.push_input(s);
+        let info = guarded.tick(&mut out);
+        free.tick(&mut out_free);
+        let f = &s.specific_force_m_s2;
+        // the cue the guard sees: the rail's acceleration plus the tilt's g·sin θ (fx, fy);
+        // heave has no tilt term
+        let cues = [
+            (SURGE, f[0], out.row[col::FORCE]),
+            (SWAY, f[1], out.row[col::FORCE + 1]),
+            (HEAVE, f[2] - g, out.row[col::ACC + 2]),
+        ];
+        for (axis, r, cue) in cues {
+            if info.active_bound[axis] == 0 {
+                let (lo, hi) = (r.min(0.0) - m, r.max(0.0) + m);
+                assert!(
+                    cue >= lo - 1e-9 && cue <= hi + 1e-9,
+                    "tick {k} axis {axis}: cue {cue} outside [{lo}, {hi}]"
+                );
+            }
+        }
+        cut += usize::from((out.row[col::ACC] - out_free.row[col::ACC]).abs() > 1e-12);
+    }
+    assert!(
+        cut > 100,
+        "the aggressive synthetic laws are cut often: {cut}"
+    );
+    // yaw is not guarded: its cue is a rate
+    assert!(guarded.axes[YAW].cue_margin_m_s2.is_infinite());
 }
 
 fn drive(n: u64) -> Vec<VehicleSample> {
