@@ -18,11 +18,18 @@ lower bound on the RMSE of any algorithm that keeps the limits — the braking c
 perception thresholds and causality only make it worse. ``rmse_sf_bound`` combines the
 surge and sway bounds (the heave error, ≥ 0, is left out, so it stays a lower bound of the
 ``rmse_sf`` of ``mca_server.fidelity.metrics``).
+
+``at_rest_bound`` is the same problem for an algorithm that holds the platform at neutral
+until the vehicle first moves (every algorithm here: the MPC's law at neutral with a zero
+reference is 0, the washout's filters rest at zero input). It cannot prepare for a manoeuvre
+it has not seen start, so this bound shows how much of the gap to the first one is the
+preview before the onset; after the onset it still knows the rest of the drive.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import clarabel
@@ -103,15 +110,43 @@ def axis_bound(f_m_s2: FloatArray, dt_s: float, lim: AxisLimits) -> float:
     return float(np.sqrt(np.mean(err * err)))
 
 
+def at_rest_bound(f_m_s2: FloatArray, dt_s: float, lim: AxisLimits) -> float:
+    """``axis_bound`` for a platform held at neutral (a = s = 0, at rest) until the first
+    tick where ``f`` differs from 0: those ticks' error is ``f`` itself (0)."""
+    f = np.asarray(f_m_s2, dtype=np.float64)
+    moving = np.flatnonzero(f != 0.0)
+    if moving.size == 0:
+        return 0.0
+    k0 = int(moving[0])
+    after = axis_bound(f[k0:], dt_s, lim)
+    return math.sqrt((len(f) - k0) * after * after / len(f))
+
+
 def drive_bound(cfg: Config, vehicle: FloatArray, rate_hz: float = 1000.0) -> dict[str, float]:
     """``{"surge": .., "sway": .., "rmse_sf_bound": ..}`` for a drive (the input columns
     t,ax,ay,az,p,q,r at any rate), interpolated onto the tick grid of ``rate_hz``."""
+    return _drive(cfg, vehicle, rate_hz, axis_bound)
+
+
+def drive_at_rest_bound(
+    cfg: Config, vehicle: FloatArray, rate_hz: float = 1000.0
+) -> dict[str, float]:
+    """As ``drive_bound`` with ``at_rest_bound`` per axis."""
+    return _drive(cfg, vehicle, rate_hz, at_rest_bound)
+
+
+def _drive(
+    cfg: Config,
+    vehicle: FloatArray,
+    rate_hz: float,
+    per_axis: Callable[[FloatArray, float, AxisLimits], float],
+) -> dict[str, float]:
     dt_s = 1.0 / rate_hz
     t = vehicle[:, 0]
     grid = t[0] + dt_s * np.arange(int(np.floor((t[-1] - t[0]) / dt_s + 1e-9)) + 1)
     out: dict[str, float] = {}
     for axis, tilt_axis, col in AXES:
         f = np.interp(grid, t, vehicle[:, col])
-        out[axis] = axis_bound(f, dt_s, axis_limits(cfg, axis, tilt_axis, dt_s))
+        out[axis] = per_axis(f, dt_s, axis_limits(cfg, axis, tilt_axis, dt_s))
     out["rmse_sf_bound"] = math.hypot(out["surge"], out["sway"])
     return out
