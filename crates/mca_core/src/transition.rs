@@ -92,6 +92,20 @@ pub fn return_time_s(s: DofState, a: f64, v: f64) -> f64 {
     stop + ramps + (d - per_peak2 * peak * peak).max(0.0) / peak.max(1e-12)
 }
 
+/// Bisection of (lo, hi] for the least x where `fits` holds (`fits` monotone, false at
+/// `lo`): `steps` halvings, then the upper end, which fits if `hi` did.
+fn bisect_least(mut lo: f64, mut hi: f64, steps: u32, fits: impl Fn(f64) -> bool) -> f64 {
+    for _ in 0..steps {
+        let mid = 0.5 * (lo + hi);
+        if fits(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
 /// The plan of one DOF at state `s`: the perception budget, raised by one common factor
 /// (bisection) until the return fits in `PARK_TIME_SHARE · park_time_s`, within the limits.
 pub fn fit_budget(s: DofState, l: &DofLimits, kind: DofKind, park_time_s: f64) -> ParkPlan {
@@ -112,15 +126,7 @@ pub fn fit_budget(s: DofState, l: &DofLimits, kind: DofKind, park_time_s: f64) -
         while !fits(hi) && budget(hi) != budget(hi * 0.5) {
             (lo, hi) = (hi, hi * 2.0);
         }
-        for _ in 0..40 {
-            let mid = 0.5 * (lo + hi);
-            if fits(mid) {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-        k = hi;
+        k = bisect_least(lo, hi, 40, fits);
     }
     let (acc, vel) = budget(k);
     ParkPlan {
@@ -202,16 +208,7 @@ impl ParkPlan {
         if !fits(self.acc) {
             return;
         }
-        let (mut lo, mut hi) = (base, self.acc);
-        for _ in 0..5 {
-            let mid = 0.5 * (lo + hi);
-            if fits(mid) {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-        self.acc = hi;
+        self.acc = bisect_least(base, self.acc, 5, fits);
     }
 
     /// Time (s) until the coordinated return of the rail from `lin` (with the tilt from

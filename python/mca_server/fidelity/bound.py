@@ -32,7 +32,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import clarabel
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
@@ -53,6 +52,11 @@ class AxisLimits:
     acceleration_m_s2: float
     tilt_force_m_s2: float  # g·sin(max tilt angle)
     tilt_force_step_m_s2: float  # largest change of g·sin(tilt) in one tick
+
+    def as_rows(self) -> tuple[float, float, float, float, float]:
+        """The bounds in the order of ``rail_lp.limit_rows``."""
+        return (self.acceleration_m_s2, self.tilt_force_m_s2, self.velocity_m_s,
+                self.position_m, self.tilt_force_step_m_s2)  # fmt: skip
 
 
 def axis_limits(cfg: Config, axis: str, tilt_axis: str, dt_s: float) -> AxisLimits:
@@ -87,25 +91,10 @@ def axis_bound(f_m_s2: FloatArray, dt_s: float, lim: AxisLimits) -> float:
     dyn = rail_lp.double_integrator(n, dt_s, ia, iv, ip, nz)
     start = sp.csc_matrix(([1.0, 1.0], ([0, 1], [iv, ip])), shape=(2, nz))
     # inequalities |G z| ≤ h as G z ≤ h and −G z ≤ h
-    sel = sp.identity(nz, format="csc")
-    diff = rail_lp.first_differences(n, is_, nz)
-    G = sp.vstack([sel[ia : ia + n], sel[is_ : is_ + n], sel[iv : iv + n + 1],
-                   sel[ip : ip + n + 1], diff], format="csc")  # fmt: skip
-    h = np.concatenate(
-        [np.full(n, lim.acceleration_m_s2), np.full(n, lim.tilt_force_m_s2),
-         np.full(n + 1, lim.velocity_m_s), np.full(n + 1, lim.position_m),
-         np.full(n, lim.tilt_force_step_m_s2)]
-    )  # fmt: skip
+    G, h, _ = rail_lp.limit_rows(n, nz, lim.as_rows())
     A = sp.vstack([dyn, start, G, -G], format="csc")
     b = np.concatenate([np.zeros(2 * n + 2), h, h])
-    cones = [clarabel.ZeroConeT(2 * n + 2), clarabel.NonnegativeConeT(2 * len(h))]
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    solver = clarabel.DefaultSolver(P, q, A, b, cones, settings)
-    sol = solver.solve()
-    if str(sol.status) not in ("Solved", "AlmostSolved"):
-        raise RuntimeError(f"cue bound: Clarabel ended with {sol.status}")
-    z = np.asarray(sol.x)
+    z = rail_lp.solve(P, q, A, b, 2 * n + 2, "cue bound")
     err = z[ia : ia + n] + z[is_ : is_ + n] - f
     return float(np.sqrt(np.mean(err * err)))
 

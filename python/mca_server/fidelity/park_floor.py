@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 
-import clarabel
 import numpy as np
 import scipy.sparse as sp
 
@@ -56,18 +55,9 @@ def axis_floor(
     )  # fmt: skip
     eq_rhs = np.concatenate([np.zeros(2 * n), [v0, p0, 0.0, 0.0, 0.0]])
     step = g * min(rot.rate_rad_s, PARK_TILT_RATE_RAD_S) * dt_s
-    bounded = sp.vstack(
-        [sel[ia : ia + n], sel[is_ : is_ + n], sel[iv : iv + n + 1], sel[ip : ip + n + 1],
-         rail_lp.first_differences(n, is_, nz)], format="csc"
-    )  # fmt: skip
-    h = np.concatenate(
-        [np.full(n, lin.acceleration_m_s2), np.full(n, g * math.sin(min(rot.angle_rad, 1.5))),
-         np.full(n + 1, lin.velocity_m_s), np.full(n + 1, lin.position_m), np.full(n, step)]
-    )  # fmt: skip
-    first = 4 * n + 2  # the row of s_0 − s_{−1} among the bounded rows
-    h_hi, h_lo = h.copy(), h.copy()
-    h_hi[first] += s_start
-    h_lo[first] -= s_start
+    limits = (lin.acceleration_m_s2, g * math.sin(min(rot.angle_rad, 1.5)), lin.velocity_m_s,
+              lin.position_m, step)  # fmt: skip
+    bounded, h_hi, h_lo = rail_lp.limit_rows(n, nz, limits, s_start)
     felt = sp.hstack([sp.identity(n), sp.identity(n), sp.csc_matrix((n, 2 * n + 2))])
     t_col = sp.csc_matrix(np.full((n, 1), -1.0))
     A = sp.vstack(
@@ -77,13 +67,8 @@ def axis_floor(
     b = np.concatenate([eq_rhs, h_hi, h_lo, np.zeros(2 * n)])
     q = np.zeros(nz)
     q[it] = 1.0
-    cones = [clarabel.ZeroConeT(eq.shape[0]), clarabel.NonnegativeConeT(A.shape[0] - eq.shape[0])]
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    sol = clarabel.DefaultSolver(sp.csc_matrix((nz, nz)), q, A, b, cones, settings).solve()
-    if str(sol.status) not in ("Solved", "AlmostSolved"):
-        raise RuntimeError(f"park floor ({axis}): Clarabel ended with {sol.status}")
-    return float(np.asarray(sol.x)[it])
+    x = rail_lp.solve(sp.csc_matrix((nz, nz)), q, A, b, eq.shape[0], f"park floor ({axis})")
+    return float(x[it])
 
 
 def park_floor(cfg: Config, starts: dict[str, tuple[float, float, float]], dt_s: float) -> float:

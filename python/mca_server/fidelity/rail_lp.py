@@ -1,8 +1,15 @@
-"""The sparse rows shared by the convex programmes over a rail's motion at the tick rate
-(``bound`` and ``park_floor``): the exact double integrator of the core."""
+"""What the convex programmes over a rail's motion at the tick rate share (``bound``,
+``park_floor``, ``swing_floor``): the exact double integrator of the core, the platform's
+limit rows over the common variable layout, and the Clarabel solve.
+
+The layout: z = [a (n), s (n), v (n+1), p (n+1), then each programme's own variables], with
+``a`` the rail's acceleration, ``s = g·sin(tilt)`` the tilt's share of the felt force, and
+``v``, ``p`` the rail's velocity and position.
+"""
 
 from __future__ import annotations
 
+import clarabel
 import numpy as np
 import scipy.sparse as sp
 
@@ -29,3 +36,44 @@ def first_differences(n: int, i0: int, nz: int) -> sp.csc_matrix:
          (np.concatenate([k, k[1:]]), np.concatenate([i0 + k, i0 + k[:-1]]))),
         shape=(n, nz),
     )  # fmt: skip
+
+
+def limit_rows(
+    n: int,
+    nz: int,
+    limits: tuple[float, float, float, float, float],
+    s_start: float = 0.0,
+) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
+    """The limits over the layout (width ``nz``) as ``(G, hi, lo)`` with ``−lo ≤ G z ≤ hi``:
+    ``limits`` = (acceleration, tilt force, velocity, position, tilt force step) bounds
+    ``|a_k|``, ``|s_k|``, ``|v_k|``, ``|p_k|`` and ``|s_k − s_{k−1}|`` with
+    ``s_{−1} = s_start``."""
+    acc, tilt_force, vel, pos, step = limits
+    ia, is_, iv, ip = 0, n, 2 * n, 3 * n + 1
+    sel = sp.identity(nz, format="csc")
+    G = sp.vstack([sel[ia : ia + n], sel[is_ : is_ + n], sel[iv : iv + n + 1],
+                   sel[ip : ip + n + 1], first_differences(n, is_, nz)], format="csc")  # fmt: skip
+    h = np.concatenate(
+        [np.full(n, acc), np.full(n, tilt_force), np.full(n + 1, vel), np.full(n + 1, pos),
+         np.full(n, step)]
+    )  # fmt: skip
+    first = 4 * n + 2  # the row of s_0 − s_{−1}
+    hi, lo = h.copy(), h.copy()
+    hi[first] += s_start
+    lo[first] -= s_start
+    return G, hi, lo
+
+
+def solve(
+    P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, b: np.ndarray, n_eq: int, what: str
+) -> np.ndarray:
+    """Clarabel on ``min z'Pz/2 + q'z`` s.t. the first ``n_eq`` rows of ``A z + slack = b``
+    with zero slack and the rest non-negative; the solution, or RuntimeError naming
+    ``what``."""
+    cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(A.shape[0] - n_eq)]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    if str(sol.status) not in ("Solved", "AlmostSolved"):
+        raise RuntimeError(f"{what}: Clarabel ended with {sol.status}")
+    return np.asarray(sol.x)

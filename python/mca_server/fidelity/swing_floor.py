@@ -25,7 +25,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import clarabel
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
@@ -55,24 +54,13 @@ def _least_swing(
     p0, v0, s_start = start
     n = len(f)
     # variables z = [a (n), s (n), v (n+1), p (n+1), swing]
-    ia, is_, iv, ip, iz = 0, n, 2 * n, 3 * n + 1, 4 * n + 2
+    ia, iv, ip, iz = 0, 2 * n, 3 * n + 1, 4 * n + 2
     nz = iz + 1
     sel = sp.identity(nz, format="csc")
     eq = sp.vstack([rail_lp.double_integrator(n, dt_s, ia, iv, ip, nz), sel[[iv, ip]]],
                    format="csc")  # fmt: skip
     eq_rhs = np.concatenate([np.zeros(2 * n), [v0, p0]])
-    bounded = sp.vstack([sel[ia : ia + n], sel[is_ : is_ + n], sel[iv : iv + n + 1],
-                         sel[ip : ip + n + 1], rail_lp.first_differences(n, is_, nz)],
-                        format="csc")  # fmt: skip
-    h = np.concatenate(
-        [np.full(n, lim.acceleration_m_s2), np.full(n, lim.tilt_force_m_s2),
-         np.full(n + 1, lim.velocity_m_s), np.full(n + 1, lim.position_m),
-         np.full(n, lim.tilt_force_step_m_s2)]
-    )  # fmt: skip
-    first = 4 * n + 2  # the row of s_0 − s_{−1}
-    h_hi, h_lo = h.copy(), h.copy()
-    h_hi[first] += s_start
-    h_lo[first] -= s_start
+    bounded, h_hi, h_lo = rail_lp.limit_rows(n, nz, lim.as_rows(), s_start)
     felt = sp.hstack([sp.identity(n), sp.identity(n), sp.csc_matrix((n, 2 * n + 3))])
     # −side·p_k − z ≤ 0 over p_1 … p_n, and −z ≤ 0
     swing = (-side * sel[ip + 1 : ip + n + 1] - sp.csc_matrix(
@@ -81,13 +69,8 @@ def _least_swing(
     b = np.concatenate([eq_rhs, h_hi, h_lo, f + e, e - f, np.zeros(n + 1)])
     q = np.zeros(nz)
     q[iz] = 1.0
-    cones = [clarabel.ZeroConeT(eq.shape[0]), clarabel.NonnegativeConeT(A.shape[0] - eq.shape[0])]
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    sol = clarabel.DefaultSolver(sp.csc_matrix((nz, nz)), q, A, b, cones, settings).solve()
-    if str(sol.status) not in ("Solved", "AlmostSolved"):
-        raise RuntimeError(f"swing floor: Clarabel ended with {sol.status}")
-    return float(np.asarray(sol.x)[iz])
+    x = rail_lp.solve(sp.csc_matrix((nz, nz)), q, A, b, eq.shape[0], "swing floor")
+    return float(x[iz])
 
 
 def swing_floors(cfg: Config, vehicle: FloatArray, sim: FloatArray) -> list[SwingFloor]:
