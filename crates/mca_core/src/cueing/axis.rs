@@ -8,7 +8,7 @@ use crate::locate::Location;
 use crate::platform::DofState;
 use crate::saturation::{Bound, DofBounds};
 use crate::table::{AxisTable, Table};
-use crate::transition::{self, DofKind, ParkPlan};
+use crate::transition::{self, DofKind, ParkPlan, TiltPark};
 use crate::walk::WalkState;
 use crate::washout::{WashoutAxis, WashoutKind};
 use crate::CoreError;
@@ -255,7 +255,9 @@ impl Axis {
             Mode::Park { .. } => (self.park_law(), None, None),
             m => (mode_law(m, self.lin, &self.lin_bounds, dt_s), None, None),
         };
-        let lin = if mode == Mode::Stop {
+        // the e-stop, and a park whose planned return keeps off it: the viability guard alone
+        let guarded = matches!(mode, Mode::Park { .. }) && self.park[0].guarded;
+        let lin = if mode == Mode::Stop || guarded {
             self.lin_bounds.guard(self.lin, lin_law, Bound::None, dt_s)
         } else {
             self.lin_bounds.saturate(self.lin, lin_law, dt_s)
@@ -264,7 +266,10 @@ impl Axis {
             let law = match (mode, tilt_law) {
                 (Mode::Cue { ramp }, Some(u)) if ramp < 1.0 => transition::cap_rate(u, s, dt_s),
                 (Mode::Cue { .. }, Some(u)) => u,
-                (Mode::Park { .. }, _) => self.park[1].field(s),
+                (Mode::Park { .. }, _) => {
+                    let target = self.park[0].tilt_target_rad(self.lin, self.gravity_m_s2);
+                    self.park[1].field_to(s, target)
+                }
                 (Mode::Cue { .. }, None) => mode_law(
                     Mode::Park {
                         omega_rad_s: park_omega_rad_s,
@@ -296,12 +301,15 @@ impl Axis {
         self.park[0] = transition::fit_budget(self.lin, &l, self.lin_kind, park_time_s);
         if let Some((s, b)) = self.tilt {
             self.park[1] = transition::fit_budget(s, &b.limits, DofKind::Rotation, park_time_s);
-            let tilt_plan = self.park[1];
+            let tilt = TiltPark {
+                state: s,
+                bounds: &b,
+                plan: self.park[1],
+            };
             self.park[0].coordinate(
                 self.lin,
                 &self.lin_bounds,
-                s,
-                &tilt_plan,
+                &tilt,
                 self.gravity_m_s2,
                 park_time_s,
             );
