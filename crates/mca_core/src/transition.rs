@@ -232,22 +232,38 @@ impl ParkPlan {
     /// return; under tilt masking, the field's return with the felt force (field plus the
     /// tilt's gravity component) clamped to the felt level.
     pub fn coordinated(&self, s: DofState, tilt_rad: f64, gravity_m_s2: f64) -> f64 {
-        let gs = gravity_m_s2 * tilt_rad.sin();
-        let level = self.felt_level_m_s2;
-        if self.mask_tilt_rad > 0.0 {
-            return (self.field(s) + gs).clamp(-level, level) - gs;
-        }
-        -(gs - gs.clamp(-level, level)) + self.field(s)
+        self.coordinated_with(self.field(s), gravity_m_s2 * tilt_rad.sin())
     }
 
     /// The tilt's park target (rad) while this rail (state `lin`) parks: neutral, or while
     /// the tilt masks the rail's stop the lean whose gravity component cancels the field.
     pub fn tilt_target_rad(&self, lin: DofState, gravity_m_s2: f64) -> f64 {
+        self.lean_for(lin, self.field(lin), gravity_m_s2)
+    }
+
+    /// This rail's and its tilt's park laws at (`lin`, `tilt`), the tilt under `tilt_plan`:
+    /// [`ParkPlan::coordinated`] and the tilt's field towards [`ParkPlan::tilt_target_rad`],
+    /// with the rail's field evaluated once (the park's tick and its simulated return).
+    pub fn laws(&self, tilt_plan: &ParkPlan, lin: DofState, tilt: DofState, g: f64) -> (f64, f64) {
+        let field = self.field(lin);
+        let rail = self.coordinated_with(field, g * tilt.pos.sin());
+        (rail, tilt_plan.field_to(tilt, self.lean_for(lin, field, g)))
+    }
+
+    fn coordinated_with(&self, field: f64, gs: f64) -> f64 {
+        let level = self.felt_level_m_s2;
+        if self.mask_tilt_rad > 0.0 {
+            return (field + gs).clamp(-level, level) - gs;
+        }
+        -(gs - gs.clamp(-level, level)) + field
+    }
+
+    fn lean_for(&self, lin: DofState, field: f64, g: f64) -> f64 {
         if !self.stopping_masked(lin) {
             return 0.0;
         }
         let cap = self.mask_tilt_rad.sin();
-        (-self.field(lin) / gravity_m_s2).clamp(-cap, cap).asin()
+        (-field / g).clamp(-cap, cap).asin()
     }
 
     /// Plan the rail's park on a 2-DOF axis at the park's start (this plan from
@@ -368,11 +384,10 @@ impl ParkPlan {
             if returned(x, l) && tilt_back {
                 return k as f64 * dt;
             }
-            let a = self.coordinated(x, th.pos, g);
+            let (a, u) = self.laws(&tilt.plan, x, th, g);
             if b.guard(x, a, Bound::None, dt).bound != Bound::None {
                 return f64::INFINITY;
             }
-            let u = tilt.plan.field_to(th, self.tilt_target_rad(x, g));
             let u = tilt.bounds.saturate(th, u, dt).acc;
             th.step(u, dt);
             x.step(a, dt);

@@ -61,15 +61,13 @@ fn park_with(
     let (mut felt, mut rate) = (0.0f64, 0.0f64);
     let n = (park_time_s / DT) as usize;
     for k in 0..n {
-        let law = lp.coordinated(lin, th.pos, G);
+        let (law, tilt_law) = lp.laws(&tp, lin, th, G);
         let a = if lp.guarded {
             lb.guard(lin, law, Bound::None, DT).acc
         } else {
             lb.saturate(lin, law, DT).acc
         };
-        let u = tb
-            .saturate(th, tp.field_to(th, lp.tilt_target_rad(lin, G)), DT)
-            .acc;
+        let u = tb.saturate(th, tilt_law, DT).acc;
         felt = felt.max((a + G * th.pos.sin()).abs());
         lin.step(a, DT);
         th.step(u, DT);

@@ -252,7 +252,10 @@ impl Axis {
                     (self.guard_cue(lin_law, r), tilt_law, loc)
                 }
             },
-            Mode::Park { .. } => (self.park_law(), None, None),
+            Mode::Park { .. } => {
+                let (lin_law, tilt_law) = self.park_laws();
+                (lin_law, tilt_law, None)
+            }
             m => (mode_law(m, self.lin, &self.lin_bounds, dt_s), None, None),
         };
         // the e-stop, and a park whose planned return keeps off it: the viability guard alone
@@ -266,10 +269,7 @@ impl Axis {
             let law = match (mode, tilt_law) {
                 (Mode::Cue { ramp }, Some(u)) if ramp < 1.0 => transition::cap_rate(u, s, dt_s),
                 (Mode::Cue { .. }, Some(u)) => u,
-                (Mode::Park { .. }, _) => {
-                    let target = self.park[0].tilt_target_rad(self.lin, self.gravity_m_s2);
-                    self.park[1].field_to(s, target)
-                }
+                (Mode::Park { .. }, Some(u)) => u,
                 (Mode::Cue { .. }, None) => mode_law(
                     Mode::Park {
                         omega_rad_s: park_omega_rad_s,
@@ -316,11 +316,15 @@ impl Axis {
         }
     }
 
-    /// The rail's park law: tilt-coordinated on a 2-DOF axis (`ParkPlan::coordinated`).
-    fn park_law(&self) -> f64 {
+    /// The park laws of the rail and the tilt: tilt-coordinated on a 2-DOF axis
+    /// (`ParkPlan::laws`).
+    fn park_laws(&self) -> (f64, Option<f64>) {
         match self.tilt {
-            Some((s, _)) => self.park[0].coordinated(self.lin, s.pos, self.gravity_m_s2),
-            None => self.park[0].field(self.lin),
+            Some((s, _)) => {
+                let (a, u) = self.park[0].laws(&self.park[1], self.lin, s, self.gravity_m_s2);
+                (a, Some(u))
+            }
+            None => (self.park[0].field(self.lin), None),
         }
     }
 
