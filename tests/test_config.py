@@ -206,3 +206,14 @@ def test_config_docs_are_generated_from_the_schema() -> None:
     for section, keys in config.schema().items():
         assert f"## `[{section}]`" in text
         assert all(f"| `{name}` |" in text for name in keys)
+
+
+def test_a_per_axis_default_applies_to_the_tilt_keys(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mca_server import config_keys
+
+    monkeypatch.setitem(config_keys.AXIS_DEFAULTS["surge"], "tilt_braking_time_s", 0.5)
+    cfg = config.loads(DEFAULT)
+    assert cfg.cueing["surge"].tilt_braking_time_s == 0.5
+    assert cfg.cueing["sway"].tilt_braking_time_s == 1.0
+    explicit = config.loads(DEFAULT + "\n[cueing.surge]\ntilt_braking_time_s = 1.0\n")
+    assert explicit.cueing["surge"].tilt_braking_time_s == 1.0

@@ -416,7 +416,7 @@ def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
         v["reference_limit"] = math.radians(v["reference_limit"])
         v["braking_decel"] = math.radians(v["braking_decel"])
         v["reference_rate_limit"] = math.radians(v["reference_rate_limit"])
-    t = {k: _value(sec, k, key, where) for k, key in keys.CUEING_TILT.items()}
+    t = {k: _value(sec, k, key, where, d.get(k)) for k, key in keys.CUEING_TILT.items()}
     w_sec = _section(sec, "weights", f"{where}.weights")
     _check_keys(w_sec, set(keys.WEIGHTS), f"{where}.weights")
     wd = keys.AXIS_WEIGHT_DEFAULTS.get(axis, {})
