@@ -80,22 +80,11 @@ def axis_bound(f_m_s2: FloatArray, dt_s: float, lim: AxisLimits) -> float:
     if n == 0:
         return 0.0
     # variables z = [a (n), s (n), v (n+1), p (n+1)]
-    ia, is_, iv, ip = 0, n, 2 * n, 3 * n + 1
-    nz = 4 * n + 2
-    eye = sp.identity(n, format="csc")
-    # cost: (a + s − f)² = z'Pz/2 + q'z + const, with P = 2·[[I, I], [I, I]] on (a, s)
-    ones = sp.bmat([[eye, eye], [eye, eye]], format="csc") * 2.0
-    P = sp.block_diag([ones, sp.csc_matrix((2 * n + 2, 2 * n + 2))], format="csc")
-    q = np.concatenate([-2.0 * f, -2.0 * f, np.zeros(2 * n + 2)])
-    # equalities: the double integrator from v_0 = p_0 = 0
-    dyn = rail_lp.double_integrator(n, dt_s, ia, iv, ip, nz)
-    start = sp.csc_matrix(([1.0, 1.0], ([0, 1], [iv, ip])), shape=(2, nz))
-    # inequalities |G z| ≤ h as G z ≤ h and −G z ≤ h
-    G, h, _ = rail_lp.limit_rows(n, nz, lim.as_rows())
-    A = sp.vstack([dyn, start, G, -G], format="csc")
-    b = np.concatenate([np.zeros(2 * n + 2), h, h])
-    z = rail_lp.solve(P, q, A, b, 2 * n + 2, "cue bound")
-    err = z[ia : ia + n] + z[is_ : is_ + n] - f
+    P, q, E, G, h = rail_lp.tracking(f, dt_s, lim.as_rows())
+    A = sp.vstack([E, G], format="csc")
+    b = np.concatenate([np.zeros(E.shape[0]), h])
+    z = rail_lp.solve(P, q, A, b, E.shape[0], "cue bound")
+    err = z[:n] + z[n : 2 * n] - f
     return float(np.sqrt(np.mean(err * err)))
 
 
@@ -103,12 +92,23 @@ def at_rest_bound(f_m_s2: FloatArray, dt_s: float, lim: AxisLimits) -> float:
     """``axis_bound`` for a platform held at neutral (a = s = 0, at rest) until the first
     tick where ``f`` differs from 0: those ticks' error is ``f`` itself (0)."""
     f = np.asarray(f_m_s2, dtype=np.float64)
-    moving = np.flatnonzero(f != 0.0)
-    if moving.size == 0:
+    k0 = first_motion(f)
+    if k0 == len(f):
         return 0.0
-    k0 = int(moving[0])
     after = axis_bound(f[k0:], dt_s, lim)
     return math.sqrt((len(f) - k0) * after * after / len(f))
+
+
+def first_motion(f: FloatArray) -> int:
+    """The first tick where ``f`` differs from 0 (``len(f)`` if none)."""
+    moving = np.flatnonzero(f != 0.0)
+    return int(moving[0]) if moving.size else len(f)
+
+
+def tick_grid(t: FloatArray, dt_s: float) -> FloatArray:
+    """The tick times from ``t[0]`` to ``t[-1]`` at ``dt_s``."""
+    n = int(np.floor((t[-1] - t[0]) / dt_s + 1e-9)) + 1
+    return np.asarray(t[0] + dt_s * np.arange(n), dtype=np.float64)
 
 
 def drive_bound(cfg: Config, vehicle: FloatArray, rate_hz: float = 1000.0) -> dict[str, float]:
@@ -132,7 +132,7 @@ def _drive(
 ) -> dict[str, float]:
     dt_s = 1.0 / rate_hz
     t = vehicle[:, 0]
-    grid = t[0] + dt_s * np.arange(int(np.floor((t[-1] - t[0]) / dt_s + 1e-9)) + 1)
+    grid = tick_grid(t, dt_s)
     out: dict[str, float] = {}
     for axis, tilt_axis, col in AXES:
         f = np.interp(grid, t, vehicle[:, col])

@@ -122,38 +122,27 @@ def _axis_sse(
 ) -> FloatArray:  # fmt: skip
     """Each member's squared error sum at the joint optimum on one axis (``scale`` =
     w_i / (n_i c_i²))."""
-    starts = [int(np.flatnonzero(f != 0.0)[0]) if np.any(f != 0.0) else len(f) for f in fs]
+    starts = [bound.first_motion(f) for f in fs]
     ns = [len(f) - k0 for f, k0 in zip(fs, starts, strict=True)]
     # a member without motion on this axis has no variables (its error here is 0)
     offs = np.concatenate([[0], np.cumsum([4 * n + 2 if n else 0 for n in ns])]).astype(int)
     nz = int(offs[-1])
-    p_rows, q = [], np.zeros(nz)
-    eq, ineq, h = [], [], []
+    ps, qs, eq, ineq, h = [], [], [], [], []
     for i, (f, k0, n) in enumerate(zip(fs, starts, ns, strict=True)):
         if n == 0:
             continue
-        o, fi, width = int(offs[i]), f[k0:], 4 * n + 2
-        k = np.arange(n)
-        p_rows.append((np.concatenate([o + k, o + n + k, o + k, o + n + k]),
-                       np.concatenate([o + k, o + n + k, o + n + k, o + k]),
-                       np.full(4 * n, 2.0 * scale[i])))  # fmt: skip
-        q[o : o + 2 * n] = -2.0 * scale[i] * np.concatenate([fi, fi])
-
-        def placed(block: sp.spmatrix, o: int = o, width: int = width) -> sp.csc_matrix:
-            rows = block.shape[0]
-            return sp.hstack([sp.csc_matrix((rows, o)), block,
-                              sp.csc_matrix((rows, nz - o - width))], format="csc")  # fmt: skip
-
-        dyn = rail_lp.double_integrator(n, dt_s, 0, 2 * n, 3 * n + 1, width)
-        rest = sp.csc_matrix(([1.0, 1.0], ([0, 1], [2 * n, 3 * n + 1])), shape=(2, width))
-        eq.append(placed(sp.vstack([dyn, rest])))
-        G, hi, lo = rail_lp.limit_rows(n, width, lim.as_rows())
-        ineq += [placed(G), placed(-G)]
-        h += [hi, lo]
+        fi = f[k0:]
+        P_i, q_i, E_i, G_i, h_i = rail_lp.tracking(fi, dt_s, lim.as_rows())
+        ps.append(P_i * scale[i])
+        qs.append(q_i * scale[i])
+        eq.append(E_i)
         if margin is not None:
             cue = sp.hstack([sp.identity(n), sp.identity(n), sp.csc_matrix((n, 2 * n + 2))])
-            ineq += [placed(cue), placed(-cue)]
-            h += [np.maximum(0.0, fi) + margin, margin - np.minimum(0.0, fi)]
+            G_i = sp.vstack([G_i, cue, -cue])
+            h_i = np.concatenate([h_i, np.maximum(0.0, fi) + margin, margin - np.minimum(0.0, fi)])
+        ineq.append(G_i)
+        h.append(h_i)
+    nonanticipative = []
     for i, j in _tree(shared):
         lo_k, hi_k = max(starts[i], starts[j]), int(shared[i, j])
         if hi_k <= lo_k:
@@ -164,16 +153,13 @@ def _axis_sse(
         cols = np.concatenate([oi + ki, oj + kj, oi + ns[i] + ki, oj + ns[j] + kj])
         rows = np.concatenate([k, k, d + k, d + k])
         vals = np.concatenate([np.ones(d), -np.ones(d), np.ones(d), -np.ones(d)])
-        eq.append(sp.csc_matrix((vals, (rows, cols)), shape=(2 * d, nz)))
-    P = sp.csc_matrix(
-        (np.concatenate([r[2] for r in p_rows]),
-         (np.concatenate([r[0] for r in p_rows]), np.concatenate([r[1] for r in p_rows]))),
-        shape=(nz, nz),
-    )  # fmt: skip
-    a_eq = sp.vstack(eq, format="csc")
-    A = sp.vstack([a_eq, *ineq], format="csc")
+        nonanticipative.append(sp.csc_matrix((vals, (rows, cols)), shape=(2 * d, nz)))
+    # the members' blocks side by side (z = each member's layout in turn, as ``offs``)
+    a_eq = sp.vstack([sp.block_diag(eq), *nonanticipative], format="csc")
+    A = sp.vstack([a_eq, sp.block_diag(ineq)], format="csc")
     b = np.concatenate([np.zeros(a_eq.shape[0]), *h])
-    z = rail_lp.solve(P, q, A, b, a_eq.shape[0], "causal bound")
+    P = sp.block_diag(ps, format="csc")
+    z = rail_lp.solve(P, np.concatenate(qs), A, b, a_eq.shape[0], "causal bound")
     sse = np.zeros(len(fs))
     for i, (f, k0, n) in enumerate(zip(fs, starts, ns, strict=True)):
         o = int(offs[i])
@@ -196,7 +182,7 @@ def family_bound(
     grids = []
     for veh in members:
         t = veh[:, 0]
-        grid = t[0] + dt_s * np.arange(int(np.floor((t[-1] - t[0]) / dt_s + 1e-9)) + 1)
+        grid = bound.tick_grid(t, dt_s)
         grids.append(np.column_stack([np.interp(grid, t, veh[:, c]) for c in range(1, 7)]))
     m = len(grids)
     shared = np.array([[divergence(grids[i], grids[j]) for j in range(m)] for i in range(m)])

@@ -64,6 +64,26 @@ def limit_rows(
     return G, hi, lo
 
 
+def tracking(
+    f: np.ndarray, dt_s: float, limits: tuple[float, float, float, float, float]
+) -> tuple[sp.csc_matrix, np.ndarray, sp.csc_matrix, sp.csc_matrix, np.ndarray]:
+    """The tracking programme of one rail from rest over the layout (n = ``len(f)``):
+    ``Σ_k (a_k + s_k − f_k)²`` as ``z'Pz/2 + q'z`` (+ const), the double integrator from
+    ``v_0 = p_0 = 0`` as ``E z = 0``, and the limits of ``limit_rows`` as ``G z ≤ h``:
+    ``(P, q, E, G, h)``."""
+    n = len(f)
+    nz = 4 * n + 2
+    iv, ip = 2 * n, 3 * n + 1
+    eye = sp.identity(n, format="csc")
+    ones = sp.bmat([[eye, eye], [eye, eye]], format="csc") * 2.0
+    P = sp.block_diag([ones, sp.csc_matrix((2 * n + 2, 2 * n + 2))], format="csc")
+    q = np.concatenate([-2.0 * f, -2.0 * f, np.zeros(2 * n + 2)])
+    start = sp.csc_matrix(([1.0, 1.0], ([0, 1], [iv, ip])), shape=(2, nz))
+    E = sp.vstack([double_integrator(n, dt_s, 0, iv, ip, nz), start], format="csc")
+    G, hi, lo = limit_rows(n, nz, limits)
+    return P, q, E, sp.vstack([G, -G], format="csc"), np.concatenate([hi, lo])
+
+
 def solve(
     P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, b: np.ndarray, n_eq: int, what: str
 ) -> np.ndarray:
