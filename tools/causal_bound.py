@@ -26,10 +26,12 @@ Clarabel problem over all members at 1 kHz per round, axis and bound (~15-30 s e
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from mca_server import config
 from mca_server.drives import library
+from mca_server.errors import McaError
 from mca_server.fidelity import bound, causal_bound, evaluate, metrics
 
 DEFAULT_DRIVES = ("test:braking_stop", "test:launch")
@@ -49,11 +51,19 @@ def main() -> int:
     ap.add_argument("--stretch", type=_fractions, default=_fractions("-0.25,0.25,0.5,1"))
     ap.add_argument("--rounds", type=int, default=3, help="weight rounds per bound")
     args = ap.parse_args()
-    cfg = config.load(args.config) if args.config else config.default()
+    try:
+        cfg = config.load(args.config) if args.config else config.default()
+        drives = library.expand(args.drives)
+        for name, drive in drives:  # every drive needs surge or sway motion to stretch
+            if not drive[:, 1:3].any():
+                raise McaError(f"drive '{name}' has no surge or sway motion")
+    except McaError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     margin = cfg.cueing["surge"].cue_margin
     if cfg.cueing["sway"].cue_margin != margin:
         ap.error("the guard's bound needs one cue_margin for surge and sway")
-    for name, drive in library.expand(args.drives):
+    for name, drive in drives:
         t0 = time.monotonic()
         split_s, length_s = causal_bound.sustained_phase(drive)
         members = [causal_bound.stretched(drive, split_s, x * length_s) for x in args.stretch]
