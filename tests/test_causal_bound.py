@@ -95,3 +95,44 @@ def test_no_algorithm_beats_the_causal_bound_on_a_stretched_braking() -> None:
         assert max(rmse) >= floor.worst_ratio_floor * (1 - 1e-3), (algorithm, rmse, floor)
         mean_sq = float(np.mean(np.square(rmse)))
         assert mean_sq >= floor.worst_ratio_floor**2 * (1 - 2e-3)  # the round's own objective
+
+
+def _lane_changes() -> np.ndarray:
+    """A sway double lane change: +, − (one lane change), 1 s straight, −, + (the way back)."""
+
+    def lobe(sign: float) -> np.ndarray:
+        return sign * 6.0 * np.sin(np.linspace(0.0, np.pi, 1200))
+
+    ay = np.concatenate(
+        [np.zeros(500), lobe(1), lobe(-1), np.zeros(1000), lobe(-1), lobe(1), np.zeros(1500)]
+    )
+    out = _drive(np.zeros(len(ay)))
+    out[:, 2] = ay
+    return out
+
+
+def test_lobe_ends_end_a_double_lane_change_before_each_later_lobe() -> None:
+    drive = _lane_changes()
+    ends = causal_bound.lobe_ends(drive)
+    # between the first two lobes at the zero crossing (1.7 s), after the straight at the
+    # last quiet tick before the way back (3.9 s), then at the crossing of the way back
+    assert len(ends) == 3, ends
+    assert abs(ends[0] - 1.7) < 0.01 and abs(ends[2] - 5.1) < 0.01, ends
+    assert 3.9 <= ends[1] < 3.91, ends
+    single = causal_bound.ended(drive, ends[1])
+    assert len(single) == len(drive)
+    assert causal_bound.divergence(drive[:, 1:], single[:, 1:]) >= 3901  # shares the straight
+    assert np.all(np.abs(single[3901:, 2]) < 0.02 * 6.0)  # ... and stays straight after it
+    with pytest.raises(ValueError, match="outside the drive"):
+        causal_bound.ended(drive, 99.0)
+    assert causal_bound.lobe_ends(_drive(np.concatenate([np.zeros(100), np.ones(500)]))) == []
+
+
+def test_a_single_lane_change_that_might_go_on_costs_a_causal_algorithm() -> None:
+    cfg = config.default()
+    drive = _lane_changes()
+    single = causal_bound.ended(drive, causal_bound.lobe_ends(drive)[1])
+    rest = [bound.drive_at_rest_bound(cfg, d)["rmse_sf_bound"] for d in (drive, single)]
+    got = causal_bound.family_bound(cfg, [drive, single], rest, rounds=3)
+    assert all(c >= r * (1 - 1e-3) for c, r in zip(got.rmse, rest, strict=True))
+    assert got.worst_ratio_floor > 1.01, (got, rest)

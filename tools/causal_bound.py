@@ -1,13 +1,16 @@
 """How well a causal algorithm could cue a drive at best, when it cannot know how long the
-drive's sustained phase lasts.
+drive's sustained phase lasts, or whether its manoeuvre goes on.
 
-    python tools/causal_bound.py [DRIVE|@SET ...] [--config C.toml] [--stretch F,F,...]
-                                 [--rounds N]
+    python tools/causal_bound.py [DRIVE|@SET ...] [--config C.toml] [--rounds N]
+                                 [--family stretch [--stretch F,F,...] | --family lobes]
 
-For every drive (default: test:braking_stop and test:launch), the family of
-``fidelity.causal_bound.stretched`` members: the drive with its longest sustained phase
-(``causal_bound.sustained_phase``) made longer or shorter by the ``--stretch`` fractions of
-its length (default -0.25, 0, +0.25, +0.5, +1: 0 is the drive itself). Per member it prints
+For every drive (default: test:braking_stop and test:launch), a family of members that start
+alike. ``--family stretch`` (the default): the ``fidelity.causal_bound.stretched`` members,
+the drive with its longest sustained phase (``causal_bound.sustained_phase``) made longer or
+shorter by the ``--stretch`` fractions of its length (default -0.25, 0, +0.25, +0.5, +1: 0 is
+the drive itself). ``--family lobes``: the drive itself and the drive ending before each of
+its later lobes (``causal_bound.ended`` at every ``causal_bound.lobe_ends``): a double lane
+change that might have been a single one. Per member it prints
 the ``rmse_sf`` of the tuned washout (the ratios' denominator) and of the explicit MPC, then
 three lower bounds as ratios to the tuned washout:
 - ``at rest``: ``bound.at_rest_bound``, knowing the member's whole drive after its onset;
@@ -29,6 +32,9 @@ import argparse
 import sys
 import time
 
+import numpy as np
+from numpy.typing import NDArray
+
 from mca_server import config
 from mca_server.drives import library
 from mca_server.errors import McaError
@@ -44,29 +50,46 @@ def _fractions(text: str) -> list[float]:
     return out
 
 
+Family = tuple[str, list[str], list[NDArray[np.float64]]]
+
+
+def _family(name: str, drive: NDArray[np.float64], args: argparse.Namespace) -> Family:
+    """(description, member labels, members) of one drive; McaError if it has none."""
+    if not drive[:, 1:3].any():
+        raise McaError(f"drive '{name}' has no surge or sway motion")
+    if args.family == "stretch":
+        split_s, length_s = causal_bound.sustained_phase(drive)
+        labels = [f"phase {length_s * (1 + x):.2f} s" for x in args.stretch]
+        members = [causal_bound.stretched(drive, split_s, x * length_s) for x in args.stretch]
+        return f"sustained phase {length_s:.2f} s ending at {split_s:.2f} s", labels, members
+    ends_s = causal_bound.lobe_ends(drive)
+    if not ends_s:
+        raise McaError(f"drive '{name}' has a single lobe: --family lobes has nothing to end")
+    labels = ["the drive", *(f"ends at {t:.2f} s" for t in ends_s)]
+    members = [drive, *(causal_bound.ended(drive, t) for t in ends_s)]
+    return f"{len(ends_s) + 1} lobes", labels, members
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("drives", nargs="*", default=list(DEFAULT_DRIVES))
     ap.add_argument("--config", help="config TOML (default: the built-in default)")
+    ap.add_argument("--family", choices=("stretch", "lobes"), default="stretch")
     ap.add_argument("--stretch", type=_fractions, default=_fractions("-0.25,0.25,0.5,1"))
     ap.add_argument("--rounds", type=int, default=3, help="weight rounds per bound")
     args = ap.parse_args()
     try:
         cfg = config.load(args.config) if args.config else config.default()
         drives = library.expand(args.drives)
-        for name, drive in drives:  # every drive needs surge or sway motion to stretch
-            if not drive[:, 1:3].any():
-                raise McaError(f"drive '{name}' has no surge or sway motion")
+        families = [(name, _family(name, drive, args)) for name, drive in drives]
     except McaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     margin = cfg.cueing["surge"].cue_margin
     if cfg.cueing["sway"].cue_margin != margin:
         ap.error("the guard's bound needs one cue_margin for surge and sway")
-    for name, drive in drives:
+    for name, (what, labels, members) in families:
         t0 = time.monotonic()
-        split_s, length_s = causal_bound.sustained_phase(drive)
-        members = [causal_bound.stretched(drive, split_s, x * length_s) for x in args.stretch]
         rmse = {
             alg: [metrics.summary(m, evaluate.simulate(cfg, m, alg), cfg)["rmse_sf"]
                   for m in members]
@@ -75,14 +98,13 @@ def main() -> int:
         tuned = rmse["washout_tuned"]
         causal = causal_bound.family_bound(cfg, members, tuned, args.rounds)
         guard = causal_bound.family_bound(cfg, members, tuned, args.rounds, margin)
-        print(f"{name}: sustained phase {length_s:.2f} s ending at {split_s:.2f} s, "
-              f"{len(members)} members")  # fmt: skip
-        print(f"  {'stretch':>7s} {'phase s':>7s} {'tuned':>6s} {'mpc':>6s} {'mpc/tuned':>9s} "
+        print(f"{name}: {what}, {len(members)} members")
+        print(f"  {'member':>16s} {'tuned':>6s} {'mpc':>6s} {'mpc/tuned':>9s} "
               f"{'at rest':>7s} {'causal':>6s} {'+guard':>6s}")  # fmt: skip
-        for j, x in enumerate(args.stretch):
+        for j, label in enumerate(labels):
             rest = bound.drive_at_rest_bound(cfg, members[j])["rmse_sf_bound"]
             tu, mpc = tuned[j], rmse["mpc"][j]
-            print(f"  {x:+7.2f} {length_s * (1 + x):7.2f} {tu:6.3f} {mpc:6.3f} {mpc / tu:9.3f} "
+            print(f"  {label:>16s} {tu:6.3f} {mpc:6.3f} {mpc / tu:9.3f} "
                   f"{rest / tu:7.3f} {causal.rmse[j] / tu:6.3f} "
                   f"{guard.rmse[j] / tu:6.3f}")  # fmt: skip
         mpc_worst = max(m / t for m, t in zip(rmse["mpc"], tuned, strict=True))

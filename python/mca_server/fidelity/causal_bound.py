@@ -29,11 +29,15 @@ perception: they could only raise the bound.
 ``stretched`` makes a family from one drive: its input held for ``delta_s`` more at a split
 time (``delta_s > 0``) or with the ``−delta_s`` before the split removed (``delta_s < 0``).
 That gives a longer or a shorter sustained phase, identical up to the change: the same
-braking from a higher or a lower speed.
+braking from a higher or a lower speed. ``ended`` makes a family from a manoeuvre of several
+lobes (a double lane change, a slalom): the drive ending before each later lobe
+(``lobe_ends``), its input held from there. A single lane change and a double one start
+alike, and a causal algorithm cannot tell them apart until the third lobe begins.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -79,11 +83,7 @@ def sustained_phase(vehicle: FloatArray) -> tuple[float, float]:
     (surge or sway) with the larger peak, the longest run of ticks at ≥ 80 % of that peak;
     the split is the run's last tick within 2 % of the run's median."""
     t = vehicle[:, 0]
-    col = max((c for _, _, c in bound.AXES), key=lambda c: float(np.max(np.abs(vehicle[:, c]))))
-    f = vehicle[:, col]
-    peak = float(np.max(np.abs(f)))
-    if peak == 0.0:
-        raise ValueError("the drive has no surge or sway motion")
+    f, peak = _dominant(vehicle)
     strong = np.abs(f) >= 0.8 * peak
     edges = np.flatnonzero(np.diff(np.concatenate([[0], strong.astype(int), [0]])))
     runs = list(zip(edges[::2], edges[1::2], strict=True))  # [start, end) of each run
@@ -91,6 +91,53 @@ def sustained_phase(vehicle: FloatArray) -> tuple[float, float]:
     level = float(np.median(f[k0:k1]))
     near = k0 + np.flatnonzero(np.abs(f[k0:k1] - level) <= 0.02 * abs(level))
     return float(t[int(near[-1])]), float(t[k1 - 1] - t[k0])
+
+
+def ended(vehicle: FloatArray, t_end_s: float) -> FloatArray:
+    """``vehicle`` with its row at ``t_end_s`` held from there to the drive's end (the same
+    length): the drive stops changing at ``t_end_s``."""
+    dt_s = float(np.median(np.diff(vehicle[:, 0])))
+    k = round((t_end_s - vehicle[0, 0]) / dt_s)
+    if not 0 < k < len(vehicle) - 1:
+        raise ValueError(f"end {t_end_s} s is outside the drive")
+    rows = vehicle.copy()
+    rows[k + 1 :, 1:] = vehicle[k, 1:]
+    return rows
+
+
+def _dominant(vehicle: FloatArray) -> tuple[FloatArray, float]:
+    """The surge or sway force with the larger peak, and that peak."""
+    col = max((c for _, _, c in bound.AXES), key=lambda c: float(np.max(np.abs(vehicle[:, c]))))
+    f = vehicle[:, col]
+    peak = float(np.max(np.abs(f)))
+    if peak == 0.0:
+        raise ValueError("the drive has no surge or sway motion")
+    return f, peak
+
+
+def lobe_ends(vehicle: FloatArray, level: float = 0.3, min_lobe_s: float = 0.05) -> list[float]:
+    """Where the drive could end before each of its later lobes. A lobe is a run of at
+    least ``min_lobe_s`` at ≥ ``level`` of the peak force with one sign, on the axis with the
+    larger peak. Between two lobes the end is the last tick whose |f| is within 2 % of the
+    peak of the least |f| there: the zero crossing, or the end of a quiet gap, so that the
+    ended drive holds (nearly) no force and shares the most with the drive."""
+    f, peak = _dominant(vehicle)
+    sign = np.where(np.abs(f) >= level * peak, np.sign(f), 0.0)
+    change = np.flatnonzero(np.diff(sign)) + 1
+    starts = np.concatenate([[0], change])
+    stops = np.concatenate([change, [len(f)]])
+    dt_s = float(np.median(np.diff(vehicle[:, 0])))
+    lobes = [
+        (int(a), int(b))
+        for a, b in zip(starts, stops, strict=True)
+        if sign[a] != 0.0 and (b - a) * dt_s >= min_lobe_s
+    ]
+    out = []
+    for (_, end0), (start1, _) in itertools.pairwise(lobes):
+        gap = np.abs(f[end0:start1])
+        k = end0 + int(np.flatnonzero(gap <= gap.min() + 0.02 * peak)[-1])
+        out.append(float(vehicle[k, 0]))
+    return out
 
 
 def divergence(u: FloatArray, v: FloatArray) -> int:
