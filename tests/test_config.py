@@ -217,3 +217,30 @@ def test_a_per_axis_default_applies_to_the_tilt_keys(monkeypatch: pytest.MonkeyP
     assert cfg.cueing["sway"].tilt_braking_time_s == 1.0
     explicit = config.loads(DEFAULT + "\n[cueing.surge]\ntilt_braking_time_s = 1.0\n")
     assert explicit.cueing["surge"].tilt_braking_time_s == 1.0
+
+
+def test_an_axis_may_sample_its_own_table() -> None:
+    from mca_server.offline.problem import build_problem
+
+    base = config.default()
+    assert base.table_sampling("sway") == (0.1, 10, 2)
+    own = config.loads(
+        DEFAULT + "\n[cueing.sway]\nsample_time_s = 0.2\nhorizon = 15\ncontrol_horizon = 3\n"
+    )
+    assert own.table_sampling("sway") == (0.2, 15, 3)
+    assert own.table_sampling("surge") == (0.1, 10, 2)  # the other axes keep [mpc]
+    p = build_problem(own, "sway")
+    assert (p.sample_time_s, p.horizon, p.control_horizon) == (0.2, 15, 3)
+    assert p.H.shape == (6, 6)  # Nc = 3 moves of 2 inputs
+    assert build_problem(own, "surge").H.shape == (4, 4)
+    assert own.hash != base.hash
+    # the [mpc] values themselves are the same table, and the same hash as before
+    same = config.loads(DEFAULT + "\n[cueing.sway]\nhorizon = 10\n")
+    assert same.table_sampling("sway") == (0.1, 10, 2) and same.hash == base.hash
+    assert error_of("[cueing.sway]\ncontrol_horizon = 11\n").endswith(
+        "'cueing.sway': control_horizon 11 must be <= horizon 10 (an axis without its own "
+        "takes the [mpc] value)"
+    )
+    assert "'cueing.sway.horizon' = 0 is out of range [1, 60]" in error_of(
+        "[cueing.sway]\nhorizon = 0\n"
+    )

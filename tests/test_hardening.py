@@ -324,7 +324,7 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
 
     monkeypatch.setattr(build_command, "build_to_file", fake_build)
     assert cli.main(["build", str(long_cfg), "-o", str(tmp_path / "t.mcat"), "--quiet"]) == 0
-    assert len(started) == 1 and started[0].startswith("mca build: warning: mpc.horizon = 60")
+    assert len(started) == 1 and started[0].startswith("mca build: warning: horizon 60")
     assert "about 4 min" in started[0] and started[0].count("\n") == 1
 
 

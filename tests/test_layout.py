@@ -31,7 +31,7 @@ def test_every_unit_imports_only_lower_layers() -> None:
 def test_a_layer_violation_is_reported() -> None:
     g = _import_graph()
     assert g.violations({"table": {"service"}, "service": {"table"}}) == [
-        "table (layer 3) imports service (layer 7)"
+        "table (layer 4) imports service (layer 8)"
     ]
 
 

@@ -114,3 +114,25 @@ def test_a_40_ms_sender_pause_does_not_park(tmp_path: Path, server: Any) -> None
     assert s["sender"]["gap_ms"]["max"] >= 30.0, s["sender"]
     assert s["unrequested_parks"] == 0, s["unrequested"]
     assert code == 0
+
+
+def test_the_record_reads_the_received_commands_once() -> None:
+    from mca_server.service.probe import received_arrays
+    from mca_server.wire import protocol
+
+    def command(tick: int) -> tuple[int, bytes]:
+        row = [0.0] * len(protocol.COMMAND_COLUMNS)
+        return 1000 + tick, protocol.encode_platform_command(2, tick, tick, 0, tick, row)
+
+    class Growing(list):  # type: ignore[type-arg]
+        """A command arrives each time the list is read, as from zenoh's thread."""
+
+        def __iter__(self) -> Any:
+            seen = self.copy()
+            self.append(command(len(seen)))
+            return iter(seen)
+
+    received = Growing([command(k) for k in range(5)])
+    recv_ns, commands = received_arrays(received)
+    assert len(recv_ns) == len(commands) == 5
+    assert commands["tick"].tolist() == [0, 1, 2, 3, 4] and recv_ns.tolist()[-1] == 1004

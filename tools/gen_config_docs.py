@@ -85,9 +85,12 @@ def _num(v: Any) -> str:
 
 
 def _default(section: str, name: str, key: config_keys.Key) -> str:
-    if key.default is None:
+    if key.default is None and section == "cueing.<axis>" and name in config_keys.CUEING_TABLE:
+        text = f"`mpc.{name}`"  # the axis's own sampling, or the [mpc] one
+    elif key.default is None:
         return "required"
-    text = _num(key.default)
+    else:
+        text = _num(key.default)
     per_axis = AXIS_DEFAULTS.get(section, {})
     others = [
         f"{axis} {_num(d[name])}"

@@ -22,6 +22,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "python" / "mca_server"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "version"),
     ("config_keys", "_core", "files"),
+    ("config_read",),
     ("config", "native"),
     ("table", "wire", "kinematics"),
     ("offline", "drives"),

@@ -26,6 +26,9 @@ from mca_server.config_keys import ROTATION_AXES as ROTATION_AXES
 from mca_server.config_keys import TILT_OF_AXIS as TILT_OF_AXIS
 from mca_server.config_keys import TRANSLATION_AXES as TRANSLATION_AXES
 from mca_server.config_keys import Key as Key
+from mca_server.config_read import check_keys as _check_keys
+from mca_server.config_read import section as _section
+from mca_server.config_read import value as _value
 from mca_server.errors import ConfigError
 from mca_server.files import TEXT_LIMIT_BYTES, decode_text, read_input
 
@@ -91,6 +94,11 @@ class AxisCueing:
     #: Online: the cue guard's margin (m/s²): the MPC's cue stays between 0 and the
     #: reference, widened by this (surge, sway, heave).
     cue_margin: float = 0.15
+    #: The axis's own mp-QP sampling (0: ``mpc.sample_time_s`` / ``horizon`` /
+    #: ``control_horizon``); ``Config.table_sampling`` resolves it.
+    sample_time_s: float = 0.0
+    horizon: int = 0
+    control_horizon: int = 0
 
 
 @dataclass(frozen=True)
@@ -192,7 +200,19 @@ class Config:
             if cue["reference_trend_s"] == 0.0:  # without a trend parameter, as before
                 del cue["reference_trend_s"], cue["reference_rate_limit"]
                 del cue["reference_rate_filter_s"]
+            for k in keys.CUEING_TABLE:  # the [mpc] sampling keeps its hash
+                if cue[k] in (0, data["mpc"][k]):
+                    del cue[k]
         return data
+
+    def table_sampling(self, axis: str) -> tuple[float, int, int]:
+        """``(sample_time_s, horizon, control_horizon)`` of ``axis``'s mp-QP."""
+        cue, mpc = self.cueing[axis], self.mpc
+        return (
+            cue.sample_time_s or mpc.sample_time_s,
+            cue.horizon or mpc.horizon,
+            cue.control_horizon or mpc.control_horizon,
+        )
 
     @property
     def hash(self) -> str:
@@ -216,56 +236,6 @@ def _asdict(obj: Any) -> Any:
     if isinstance(obj, tuple):  # the hexapod's joints: JSON arrays, as a table stores them
         return [_asdict(v) for v in obj]
     return obj
-
-
-def _check_keys(section: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    for k in section:
-        if k not in allowed:
-            raise ConfigError(f"unknown key '{where}.{k}' (allowed: {', '.join(sorted(allowed))})")
-
-
-def _allowed(key: Key) -> str:
-    """The allowed values of a key, for error messages: ``a number in [lo, hi] unit``."""
-    if key.choices:
-        return f"one of {', '.join(key.choices)}"
-    if isinstance(key.default, str):
-        return "a string"
-    kind = "an integer" if key.integer else "a number"
-    return f"{kind} in [{key.lo}, {key.hi}] {key.unit}".rstrip()
-
-
-def _value(section: Mapping[str, Any], name: str, key: Key, where: str, default: Any = None) -> Any:
-    full = f"{where}.{name}"
-    raw = section.get(name, key.default if default is None else default)
-    if raw is None:
-        raise ConfigError(f"missing key '{full}' ({key.doc}; allowed: {_allowed(key)})")
-    if key.choices or isinstance(key.default, str):
-        if not isinstance(raw, str):
-            raise ConfigError(f"'{full}' = {raw!r} must be {_allowed(key)}")
-        if key.choices and raw not in key.choices:
-            raise ConfigError(f"'{full}' = {raw!r} is not {_allowed(key)}")
-        return raw
-    if isinstance(raw, bool) or not isinstance(raw, int | float):
-        raise ConfigError(f"'{full}' = {raw!r} must be {_allowed(key)}")
-    if key.integer and not isinstance(raw, int):
-        raise ConfigError(f"'{full}' = {raw!r} must be {_allowed(key)}")
-    if not math.isfinite(raw):
-        raise ConfigError(f"'{full}' = {raw!r} is not finite; allowed: {_allowed(key)}")
-    if (key.lo is not None and raw < key.lo) or (key.hi is not None and raw > key.hi):
-        raise ConfigError(
-            f"'{full}' = {raw!r} is out of range [{key.lo}, {key.hi}] {key.unit}".rstrip()
-        )
-    if key.integer:
-        return int(raw)
-    value = float(raw)
-    return math.radians(value) if key.degrees else value
-
-
-def _section(data: Mapping[str, Any], name: str, where: str) -> Mapping[str, Any]:
-    sec = data.get(name, {})
-    if not isinstance(sec, Mapping):
-        raise ConfigError(f"'{where}' must be a table, got {sec!r}")
-    return sec
 
 
 def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = ".") -> Config:
@@ -309,6 +279,13 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
     cueing = {
         axis: _axis_cueing(axis, _section(cue_sec, axis, f"cueing.{axis}")) for axis in CUEING_AXES
     }
+    for axis, cue in cueing.items():
+        n, n_c = cue.horizon or mpc.horizon, cue.control_horizon or mpc.control_horizon
+        if n_c > n:
+            raise ConfigError(
+                f"'cueing.{axis}': control_horizon {n_c} must be <= horizon {n} (an axis without "
+                "its own takes the [mpc] value)"
+            )
 
     wo_sec = _section(data, "washout", "washout")
     _check_keys(wo_sec, set(CUEING_AXES), "washout")
@@ -407,7 +384,8 @@ def _hexapod(platform: Mapping[str, Any]) -> Hexapod | None:
 def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
     where = f"cueing.{axis}"
     tilt_keys = set(keys.CUEING_TILT) if axis in TILT_OF_AXIS else set()
-    _check_keys(sec, set(keys.CUEING_COMMON) | tilt_keys | {"weights"}, where)
+    allowed = set(keys.CUEING_COMMON) | set(keys.CUEING_TABLE) | tilt_keys | {"weights"}
+    _check_keys(sec, allowed, where)
     d = keys.AXIS_DEFAULTS[axis]
     v = {k: _value(sec, k, key, where, d.get(k)) for k, key in keys.CUEING_COMMON.items()}
     if axis not in TILT_OF_AXIS and v["model"] == "2dof":
@@ -417,6 +395,11 @@ def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
         v["braking_decel"] = math.radians(v["braking_decel"])
         v["reference_rate_limit"] = math.radians(v["reference_rate_limit"])
     t = {k: _value(sec, k, key, where, d.get(k)) for k, key in keys.CUEING_TILT.items()}
+    own = {
+        k: _value(sec, k, key, where, d.get(k))
+        for k, key in keys.CUEING_TABLE.items()
+        if k in sec or k in d
+    }
     w_sec = _section(sec, "weights", f"{where}.weights")
     _check_keys(w_sec, set(keys.WEIGHTS), f"{where}.weights")
     wd = keys.AXIS_WEIGHT_DEFAULTS.get(axis, {})
@@ -443,6 +426,9 @@ def _axis_cueing(axis: str, sec: Mapping[str, Any]) -> AxisCueing:
         reference_rate_limit=v["reference_rate_limit"],
         reference_rate_filter_s=v["reference_rate_filter_s"],
         cue_margin=v["cue_margin"],
+        sample_time_s=own.get("sample_time_s", 0.0),
+        horizon=own.get("horizon", 0),
+        control_horizon=own.get("control_horizon", 0),
     )
 
 

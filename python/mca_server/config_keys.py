@@ -91,6 +91,14 @@ CUEING_COMMON = {
         "yaw; 100: off)",
     ),
 }
+#: An axis's own mp-QP sampling, for its table only (absent: the ``[mpc]`` value).
+CUEING_TABLE = {
+    "sample_time_s": Key(None, 1e-3, 1.0, "s", "MPC model sampling time of this axis's table"),
+    "horizon": Key(None, 1, 60, "", "prediction horizon N of this axis's table", integer=True),
+    "control_horizon": Key(
+        None, 1, 60, "", "control horizon Nc (move blocking) of this axis's table", integer=True
+    ),
+}
 CUEING_TILT = {
     "tilt_braking_time_s": Key(1.0, 0.05, 10.0, "s", "braking time of the tilt condition"),
     "tilt_braking_decel": Key(
@@ -257,7 +265,7 @@ def schema() -> dict[str, dict[str, Key]]:
         "platform.rails": RAILS,
         "mpc": MPC,
         "braking": {"law": Key("table2", doc="table2 | eq14", choices=BRAKING_LAWS)},
-        "cueing.<axis>": {**CUEING_COMMON, **CUEING_TILT},
+        "cueing.<axis>": {**CUEING_COMMON, **CUEING_TABLE, **CUEING_TILT},
         "cueing.<axis>.weights": WEIGHTS,
         "washout.<axis>": WASHOUT,
         "supervisor": SUPERVISOR,

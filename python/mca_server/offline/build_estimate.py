@@ -54,7 +54,7 @@ def _law_s(p: MpQp, horizon: int) -> float:
 
 def _estimate(cfg: Config) -> tuple[float, list[MpQp]]:
     laws = _distinct_laws(cfg)
-    return sum(_law_s(p, cfg.mpc.horizon) for p in laws), laws
+    return sum(_law_s(p, p.horizon) for p in laws), laws
 
 
 def estimate_build_s(cfg: Config) -> tuple[float, int]:
@@ -69,16 +69,17 @@ def long_build_warning(cfg: Config) -> str | None:
     if seconds <= LONG_BUILD_S:
         return None
     trend = [p.axis for p in laws if _has_trend(p.parameter_names)]
+    horizon = max(p.horizon for p in laws)  # mpc.horizon, or an axis's own
     if trend:
         return (
-            f"warning: cueing.<{'|'.join(trend)}>.reference_trend_s > 0 at mpc.horizon = "
-            f"{cfg.mpc.horizon}: this build will take about {seconds / 60:.0f} min (a trend "
+            f"warning: cueing.<{'|'.join(trend)}>.reference_trend_s > 0 at horizon "
+            f"{horizon}: this build will take about {seconds / 60:.0f} min (a trend "
             "adds the reference's rate to θ; measured: ~30 s per trend law at horizon 10 on 2 "
-            "cores, docs/fidelity.md); a shorter mpc.horizon builds faster"
+            "cores, docs/fidelity.md); a shorter horizon builds faster"
         )
     return (
-        f"warning: mpc.horizon = {cfg.mpc.horizon}: this build will take about "
+        f"warning: horizon {horizon}: this build will take about "
         f"{seconds / 60:.0f} min ({len(laws)} axis law(s), ~{S_PER_HORIZON_STEP:g} s per horizon "
         "step and 2-DOF law on a 2-core machine, and up to ~1 GB of memory at horizon 60); a "
-        "shorter mpc.horizon builds faster"
+        "shorter horizon builds faster"
     )

@@ -104,7 +104,7 @@ def build_problem(cfg: Config, axis: str) -> MpQp:
     if cue.model not in ("2dof", "1dof"):
         raise BuildError(f"axis '{axis}' uses model '{cue.model}', which has no MPC table")
     mpc = cfg.mpc
-    dt_s, n_steps, n_c = mpc.sample_time_s, mpc.horizon, mpc.control_horizon
+    dt_s, n_steps, n_c = cfg.table_sampling(axis)
     g = mpc.gravity_m_s2
     w = cue.weights
     two_dof = cue.model == "2dof"

@@ -233,6 +233,18 @@ class _Sender(threading.Thread):
         self.pub.undeclare()  # type: ignore[no-untyped-call]
 
 
+def received_arrays(received: list[tuple[int, bytes]]) -> tuple[np.ndarray, np.ndarray]:
+    """``(recv_ns, commands)`` of one snapshot of ``received``. A command can still arrive
+    while the record is made (the subscriber's callback runs on zenoh's thread until its
+    undeclaration has taken effect): reading the list twice once gave two arrays of
+    different lengths."""
+    got = list(received)  # one copy under the GIL: the callback appends under it too
+    return (
+        np.array([t for t, _ in got], dtype=np.int64),
+        protocol.platform_command_array([p for _, p in got]),
+    )
+
+
 def _last_state(received: list[tuple[int, bytes]]) -> int:
     return received[-1][1][_STATE_OFFSET] if received else -1
 
@@ -342,8 +354,7 @@ def run_probe(
         sub_cmd.undeclare()  # type: ignore[no-untyped-call]
         sub_st.undeclare()  # type: ignore[no-untyped-call]
     record.send_ns = sender.send_ns[: sender.sent].copy()
-    record.recv_ns = np.array([t for t, _ in received], dtype=np.int64)
-    record.commands = protocol.platform_command_array([p for _, p in received])
+    record.recv_ns, record.commands = received_arrays(received)
     if statuses:
         record.status_first, record.status_last = statuses[0], statuses[-1]
     return record
