@@ -308,11 +308,19 @@ def test_14_a_long_build_is_announced_with_an_estimate_before_it_starts(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import mca_server.commands.build as build_command
-    from mca_server.offline.build_estimate import LONG_BUILD_S, estimate_build_s, long_build_warning
+    from mca_server.offline.build_estimate import (
+        LONG_BUILD_S,
+        S_PER_TREND_STEP2,
+        estimate_build_s,
+        long_build_warning,
+    )
 
     assert long_build_warning(config.default()) is None  # the default builds in ~1 min
     seconds, laws = estimate_build_s(config.default())
     assert laws == 4 and 30 < seconds < LONG_BUILD_S  # surge and sway differ (braking, decay)
+    # an axis's own horizon counts for its own law only (sway: a trend law, N² steps)
+    own = config.loads(config.default_text() + "\n[cueing.sway]\nhorizon = 20\n")
+    assert estimate_build_s(own) == (pytest.approx(seconds + S_PER_TREND_STEP2 * 300), 4)
     long_cfg = tmp_path / "long.toml"
     long_cfg.write_text(config.default_text().replace("horizon = 10 ", "horizon = 60 ") + NO_TREND)
     assert config.load(long_cfg).mpc.horizon == 60
