@@ -85,8 +85,8 @@ def _num(v: Any) -> str:
 
 
 def _default(section: str, name: str, key: config_keys.Key) -> str:
-    if key.default is None and section == "cueing.<axis>" and name in config_keys.CUEING_TABLE:
-        text = f"`mpc.{name}`"  # the axis's own sampling, or the [mpc] one
+    if key.inherits:
+        text = f"`{key.inherits}`"
     elif key.default is None:
         return "required"
     else:

@@ -279,13 +279,6 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
     cueing = {
         axis: _axis_cueing(axis, _section(cue_sec, axis, f"cueing.{axis}")) for axis in CUEING_AXES
     }
-    for axis, cue in cueing.items():
-        n, n_c = cue.horizon or mpc.horizon, cue.control_horizon or mpc.control_horizon
-        if n_c > n:
-            raise ConfigError(
-                f"'cueing.{axis}': control_horizon {n_c} must be <= horizon {n} (an axis without "
-                "its own takes the [mpc] value)"
-            )
 
     wo_sec = _section(data, "washout", "washout")
     _check_keys(wo_sec, set(CUEING_AXES), "washout")
@@ -318,7 +311,7 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
                 "key chunk: non-empty, without '/', '*', '$', '?', '#' or white space"
             )
 
-    return Config(
+    cfg = Config(
         translation,
         rotation,
         mpc,
@@ -332,6 +325,14 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>", base_dir: str = "
         source=source,
         base_dir=base_dir,
     )
+    for axis in CUEING_AXES:
+        _, n, n_c = cfg.table_sampling(axis)
+        if n_c > n:
+            raise ConfigError(
+                f"'cueing.{axis}': control_horizon {n_c} must be <= horizon {n} (an axis without "
+                "its own takes the [mpc] value)"
+            )
+    return cfg
 
 
 def _joints(sec: Mapping[str, Any], name: str) -> tuple[tuple[float, float, float], ...]:

@@ -30,6 +30,7 @@ class Key:
     degrees: bool = False  # given in degrees in the file, stored in radians
     choices: tuple[str, ...] = ()
     integer: bool = False
+    inherits: str = ""  # absent: the value of this other key (default None)
 
 
 TRANSLATION_LIMITS = {
@@ -93,10 +94,31 @@ CUEING_COMMON = {
 }
 #: An axis's own mp-QP sampling, for its table only (absent: the ``[mpc]`` value).
 CUEING_TABLE = {
-    "sample_time_s": Key(None, 1e-3, 1.0, "s", "MPC model sampling time of this axis's table"),
-    "horizon": Key(None, 1, 60, "", "prediction horizon N of this axis's table", integer=True),
+    "sample_time_s": Key(
+        None,
+        1e-3,
+        1.0,
+        "s",
+        "MPC model sampling time of this axis's table",
+        inherits="mpc.sample_time_s",
+    ),
+    "horizon": Key(
+        None,
+        1,
+        60,
+        "",
+        "prediction horizon N of this axis's table",
+        integer=True,
+        inherits="mpc.horizon",
+    ),
     "control_horizon": Key(
-        None, 1, 60, "", "control horizon Nc (move blocking) of this axis's table", integer=True
+        None,
+        1,
+        60,
+        "",
+        "control horizon Nc (move blocking) of this axis's table",
+        integer=True,
+        inherits="mpc.control_horizon",
     ),
 }
 CUEING_TILT = {

@@ -65,8 +65,7 @@ def stretched(vehicle: FloatArray, t_split_s: float, delta_s: float) -> FloatArr
     """``vehicle`` (rows t, ax, ay, az, p, q, r on a uniform grid) with its row at
     ``t_split_s`` repeated for ``delta_s`` (> 0), or the ``−delta_s`` before it removed (< 0);
     the time column is rebuilt on the same grid."""
-    dt_s = float(np.median(np.diff(vehicle[:, 0])))
-    ks = round((t_split_s - vehicle[0, 0]) / dt_s)
+    dt_s, ks = _tick(vehicle, t_split_s)
     k = round(abs(delta_s) / dt_s)
     if not 0 < ks < len(vehicle) or (delta_s < 0 and k >= ks):
         raise ValueError(f"split {t_split_s} s with {delta_s:+} s is outside the drive")
@@ -93,11 +92,16 @@ def sustained_phase(vehicle: FloatArray) -> tuple[float, float]:
     return float(t[int(near[-1])]), float(t[k1 - 1] - t[k0])
 
 
+def _tick(vehicle: FloatArray, t_s: float) -> tuple[float, int]:
+    """The drive's tick (s) and the row at ``t_s``."""
+    dt_s = float(np.median(np.diff(vehicle[:, 0])))
+    return dt_s, round((t_s - vehicle[0, 0]) / dt_s)
+
+
 def ended(vehicle: FloatArray, t_end_s: float) -> FloatArray:
     """``vehicle`` with its row at ``t_end_s`` held from there to the drive's end (the same
     length): the drive stops changing at ``t_end_s``."""
-    dt_s = float(np.median(np.diff(vehicle[:, 0])))
-    k = round((t_end_s - vehicle[0, 0]) / dt_s)
+    _, k = _tick(vehicle, t_end_s)
     if not 0 < k < len(vehicle) - 1:
         raise ValueError(f"end {t_end_s} s is outside the drive")
     rows = vehicle.copy()

@@ -46,15 +46,15 @@ def _distinct_laws(cfg: Config) -> list[MpQp]:
     return distinct
 
 
-def _law_s(p: MpQp, horizon: int) -> float:
+def _law_s(p: MpQp) -> float:
     if _has_trend(p.parameter_names):
-        return S_PER_TREND_STEP2 * horizon * horizon
-    return (S_PER_HORIZON_STEP if p.n_u > 1 else S_PER_HORIZON_STEP_1DOF) * horizon
+        return S_PER_TREND_STEP2 * p.horizon * p.horizon
+    return (S_PER_HORIZON_STEP if p.n_u > 1 else S_PER_HORIZON_STEP_1DOF) * p.horizon
 
 
 def _estimate(cfg: Config) -> tuple[float, list[MpQp]]:
     laws = _distinct_laws(cfg)
-    return sum(_law_s(p, p.horizon) for p in laws), laws
+    return sum(_law_s(p) for p in laws), laws
 
 
 def estimate_build_s(cfg: Config) -> tuple[float, int]:
